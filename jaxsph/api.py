@@ -1,0 +1,96 @@
+"""The Python API.
+
+::
+
+    import jaxsph
+    cfg = jaxsph.config_for("panov", dim=1)            # nested dict, documented units
+    cfg = jaxsph.set_config(cfg, "flyer.velocity", "300 m/s")
+    res = jaxsph.simulate(cfg, out="runs/panov")        # or out=None: nothing written
+    t, s = res.time, res.gauge_GPa("pmma_3")             # µs, GPa (compression +)
+
+``build(cfg)`` returns the :class:`~jaxsph.builder.Simulation` (state,
+params, geometry, static config as equinox modules) for lower-level use:
+``jaxsph.run(sim, t_end, output_dt)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+
+from . import config as C
+from .driver import Result, SimulationError, run
+from .io import RunWriter
+from .problems import get as get_problem
+
+__all__ = ["config_for", "set_config", "resolve_config", "build", "simulate", "config_toml"]
+
+
+def config_for(problem: str = "panov", **sets) -> dict:
+    """Default config of ``problem``; keyword ``a__b=value`` or ``dim=`` overrides."""
+    mod = get_problem(problem)
+    cfg = C.defaults(mod.SCHEMA)
+    cfg["problem"] = problem
+    for k, v in sets.items():
+        path = "run.dim" if k == "dim" else k.replace("__", ".")
+        cfg = set_config(cfg, path, v)
+    return cfg
+
+
+def _schema(cfg):
+    return get_problem(cfg.get("problem", "panov")).SCHEMA
+
+
+def set_config(cfg: dict, path: str, value) -> dict:
+    """Copy of ``cfg`` with ``path`` set (unknown keys are an error)."""
+    prob = cfg.get("problem", "panov")
+    body = {k: v for k, v in cfg.items() if k != "problem"}
+    out = C.set_value(body, _schema(cfg), path, value)
+    out["problem"] = prob
+    return out
+
+
+def resolve_config(cfg: dict) -> dict:
+    """Validate and convert to internal units (flat dict)."""
+    body = {k: v for k, v in cfg.items() if k != "problem"}
+    return C.resolve(body, _schema(cfg))
+
+
+def config_toml(cfg: dict) -> str:
+    """The full config as TOML (defaults included), units in comments."""
+    schema = _schema(cfg)
+    full = C.defaults(schema)
+    flat = C.flatten(full)
+    flat.update(C.flatten({k: v for k, v in cfg.items() if k != "problem"}))
+    nested = C._nest(flat)
+    return f'problem = "{cfg.get("problem", "panov")}"\n\n' + C.to_toml(nested, schema)
+
+
+def build(cfg: dict):
+    """Build the simulation described by ``cfg``."""
+    res = resolve_config(cfg)
+    sim = get_problem(cfg.get("problem", "panov")).build(res)
+    sim.meta["problem"] = cfg.get("problem", "panov")
+    sim.meta["resolved"] = res
+    return sim
+
+
+def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force: bool = False,
+             argv=None, sim=None) -> Result:
+    """Build and run ``cfg``; write the run directory ``out`` if given.
+
+    An existing non-empty ``out`` is refused unless ``force``.  On a failed
+    check the outputs so far are written and :class:`SimulationError` raised.
+    """
+    if out is not None and os.path.isdir(out) and os.listdir(out) and not force:
+        raise C.ConfigError(f"output directory {out!r} exists and is not empty (use --force to overwrite)")
+    sim = sim if sim is not None else build(cfg)
+    res = sim.meta["resolved"]
+    writer = None
+    if out is not None:
+        n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"]))
+        writer = RunWriter(out, sim, config_toml(cfg), snapshots=res["run.snapshots"], n_out_expected=n_out,
+                           argv=argv)
+    return run(sim, res["run.t_end"], res["run.output_dt"], chunk_steps=res["run.chunk_steps"], writer=writer,
+               progress=progress)

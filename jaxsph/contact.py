@@ -1,0 +1,93 @@
+"""Contact between particles that share no intact bond, and rigid walls.
+
+Pairs are "close particles that share no intact bond" (different bodies, or a
+bond broken by damage), not pairs of body ids, so fracture gets contact for
+free.  Two particles touch when their *surfaces* meet: centre distance
+``r < r_c = (ℓ_i + ℓ_j)/2`` (ℓ the lattice spacing), the same rule used for
+gaps and ``impact_time_us``.
+
+The force is built so that a contact interface behaves like a continuation of
+the material, which is what keeps the gauge plateau clean (the thesis'
+repulsive contact, Annex 2, rang):
+
+- a one-sided linear spring equal to the two half-spacings of material in
+  series, ``k = 2 / (ℓ_i/K_i + ℓ_j/K_j)`` per unit area, acting on the
+  contact area ``A = (ℓ_i ℓ_j)^{(d-1)/2}``, so that an interface between
+  like particles is as stiff as the bulk (``K`` = the material's
+  longitudinal modulus at the reference state), and
+- a von Neumann–Richtmyer damper on the closing speed ``s``, the pressure
+  ``q_c = ρ̄ (Q1² s² + Q2 c̄ s)``, the bulk viscosity carried across the gap.
+
+It is purely repulsive (``δ = r_c - r > 0``): bodies separate freely in
+tension.  The spring stores potential energy ``½ k A δ²``; the damper's work
+is booked in the ledger (the integrator takes the damper's work as
+``-Σ f_damp · v_mid Δt``).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["active_pairs", "contact_force", "wall_force"]
+
+
+def active_pairs(clist, broken):
+    """``[N, C]`` bool: listed pairs with no intact bond between them.
+
+    ``broken [N, K]`` bool marks bonds that no longer hold."""
+    n = clist.idx.shape[0]
+    slot = jnp.clip(clist.slot, 0, None)
+    b = broken[jnp.arange(n)[:, None], slot]
+    return clist.valid & jnp.where(clist.slot < 0, True, b)
+
+
+def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int):
+    """Return ``(f_spring [N, d], f_damp [N, d], potential)``."""
+    n = clist.idx.shape[0]
+    j = clist.idx
+    xij = x_ext[j] - x_ext[:n, None, :]
+    r = jnp.linalg.norm(xij, axis=-1)
+    rs = jnp.where(r > 0, r, 1.0)
+    nhat = xij / rs[..., None]
+    li = geom.spacing[:n, None]
+    lj = geom.spacing[j]
+    rc = 0.5 * (li + lj)
+    delta = rc - r
+    on = active & (delta > 0)
+    delta = jnp.where(on, delta, 0.0)
+    k = params.contact_stiffness * 2.0 / (li / geom.K_c[:n, None] + lj / geom.K_c[j])
+    area = (li * lj) ** (0.5 * (dim - 1))
+    vij = v_ext[j] - v_ext[:n, None, :]
+    closing = jnp.maximum(-jnp.sum(vij * nhat, -1), 0.0)
+    rho = 0.5 * (geom.rho_c[:n, None] + geom.rho_c[j])
+    c = 0.5 * (geom.c_c[:n, None] + geom.c_c[j])
+    qc = jnp.where(on, rho * (params.contact_q1**2 * closing**2 + params.contact_q2 * c * closing), 0.0)
+    f_spring = -jnp.einsum("nc,nca->na", k * delta * area, nhat)
+    f_damp = -jnp.einsum("nc,nca->na", qc * area, nhat)
+    potential = 0.25 * jnp.sum(k * area * delta**2)  # each pair is listed twice
+    return f_spring, f_damp, potential
+
+
+def wall_force(x, v, geom, params, dim: int):
+    """Rigid, fixed planar walls (``wall_point, wall_normal [Nw, d]``).
+
+    A particle touches a wall when its surface (half a spacing from its
+    centre) crosses it; spring ``2K/ℓ`` (half a spacing of material) and the
+    same damper as particle contact.  Returns ``(f_spring, f_damp, potential)``.
+    """
+    if geom.wall_point.shape[0] == 0:
+        return jnp.zeros_like(x), jnp.zeros_like(x), jnp.zeros((), x.dtype)
+    n = x.shape[0]
+    gap = jnp.einsum("nwa,wa->nw", x[:, None, :] - geom.wall_point[None], geom.wall_normal)
+    l = geom.spacing[:n, None]
+    delta = jnp.maximum(0.5 * l - gap, 0.0)
+    on = delta > 0
+    k = params.contact_stiffness * 2.0 * geom.K_c[:n, None] / l
+    area = l ** (dim - 1)
+    vn = jnp.einsum("na,wa->nw", v, geom.wall_normal)
+    closing = jnp.maximum(-vn, 0.0)
+    qc = jnp.where(on, geom.rho_c[:n, None] * (params.contact_q1**2 * closing**2
+                                               + params.contact_q2 * geom.c_c[:n, None] * closing), 0.0)
+    f_spring = jnp.einsum("nw,wa->na", k * delta * area, geom.wall_normal)
+    f_damp = jnp.einsum("nw,wa->na", qc * area, geom.wall_normal)
+    return f_spring, f_damp, 0.5 * jnp.sum(k * area * delta**2)

@@ -1,0 +1,180 @@
+"""Python driver: chunked jitted scans, checks between chunks, output.
+
+The driver is the only place with Python loops.  It runs the jitted
+:func:`jaxsph.integrate.advance` chunk by chunk and, between chunks,
+
+- re-allocates the contact list and **re-runs the chunk** from its saved start
+  when the list overflowed (never drops pairs);
+- stops with :class:`SimulationError` (after writing everything computed so
+  far) on the first CFL violation or non-finite value, naming the particle,
+  the step, the time and the field;
+- hands records to a writer (HDF5/CSV flushed after every chunk, so an
+  interrupted run keeps its output) and updates a progress bar.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .integrate import NAN_FIELDS, advance, initial_contact_list
+
+__all__ = ["SimulationError", "Result", "run"]
+
+
+class SimulationError(RuntimeError):
+    """A run stopped on a violated check; the message is one line."""
+
+
+@dataclasses.dataclass
+class Result:
+    """Time histories (internal units) and the final simulation.
+
+    ``time [T]`` µs; ``gauges[name] [T]``; ``energy [T, 5]`` (kinetic,
+    internal, contact, hourglass, boundary work); ``momentum [T, d]``.
+    """
+
+    time: np.ndarray
+    gauges: dict
+    energy: np.ndarray
+    momentum: np.ndarray
+    sim: object
+    steps: int
+    wall_s: float
+    jit_s: float
+    n_rebuild_reallocs: int = 0
+
+    @property
+    def energy_balance(self) -> np.ndarray:
+        """Total energy minus boundary work, relative to its initial value."""
+        tot = self.energy[:, :4].sum(1) - self.energy[:, 4]
+        return tot - self.initial_energy
+
+    initial_energy: float = 0.0
+
+    def gauge_GPa(self, name: str) -> np.ndarray:
+        """A stress gauge in GPa (compression positive)."""
+        return self.gauges[name] * 100.0
+
+
+def _reallocate(sim, carry, new_cap):
+    static = dataclasses.replace(sim.static, contact_capacity=new_cap,
+                                 cell_capacity=sim.static.cell_capacity * 2
+                                 if bool(carry.clist.overflow) and int(carry.clist.max_count) <= sim.static.contact_capacity
+                                 else sim.static.cell_capacity)
+    clist = initial_contact_list(carry.state, sim.geom, static)
+    return static, type(carry)(state=carry.state, clist=clist, errors=carry.errors, step=carry.step)
+
+
+def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int = 2000,
+        writer=None, progress: bool = False, allow_growth: bool = True) -> Result:
+    """Run ``sim`` to ``t_end`` (µs), recording every ``output_dt`` (µs).
+
+    ``writer`` (optional) gets ``writer.append(t, gauges, energy, momentum,
+    carry)`` after each chunk and ``writer.close(...)``.  Returns a
+    :class:`Result`; raises :class:`SimulationError` on a failed check after
+    the writer has received everything computed so far.
+    """
+    dt = sim.dt
+    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    n_inner = max(1, int(round((output_dt or dt) / dt)))
+    n_out = int(math.ceil(n_steps / n_inner))
+    per_chunk = max(1, min(n_out, chunk_steps // n_inner))
+    # prefer a chunk length that divides n_out (one compilation)
+    for c in range(per_chunk, max(1, per_chunk // 2) - 1, -1):
+        if n_out % c == 0:
+            per_chunk = c
+            break
+    bar = None
+    if progress:
+        try:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=n_out * n_inner, unit="step", desc="jaxsph", leave=False)
+        except ImportError:  # pragma: no cover - tqdm is a dependency
+            bar = None
+    ts, gs, es, ms = [], [], [], []
+    carry = sim.carry
+    done = 0
+    t0 = time.perf_counter()
+    jit_s = 0.0
+    reallocs = 0
+    first = True
+    err_msg = None
+    while done < n_out:
+        m = min(per_chunk, n_out - done)
+        tc = time.perf_counter()
+        new, rec = advance(carry, sim.params, sim.geom, sim.static, m, n_inner)
+        rec = jax.tree_util.tree_map(np.asarray, rec)
+        if first:
+            jit_s = time.perf_counter() - tc
+            first = False
+        if bool(new.clist.overflow):
+            if not allow_growth:
+                raise SimulationError(
+                    f"contact list overflow at t = {float(carry.state.t):.4g} us "
+                    f"(capacity {sim.static.contact_capacity}, needed {int(new.clist.max_count)}); "
+                    "capacities are frozen in this mode")
+            need = int(new.clist.max_count)
+            cap = max(need + max(4, need // 2), sim.static.contact_capacity)
+            static, carry = _reallocate(sim, carry, cap)
+            sim = dataclasses.replace(sim, static=static)
+            reallocs += 1
+            if reallocs > 20:
+                raise SimulationError("contact list keeps overflowing; particles are clustering (check the input)")
+            continue  # re-run this chunk with the larger list
+        # keep what is valid; find the first failed check
+        err = new.errors
+        bad_step = min([s for s in (int(err.cfl_step), int(err.nan_step)) if s >= 0], default=-1)
+        if bad_step >= 0:
+            keep = max(0, (bad_step - int(carry.step)) // n_inner)
+            rec = jax.tree_util.tree_map(lambda a: a[:keep], rec)
+            if int(err.nan_step) >= 0 and int(err.nan_step) == bad_step:
+                err_msg = (f"non-finite {NAN_FIELDS[int(err.nan_field)]} at particle {int(err.nan_particle)}"
+                           f" ({_body_of(sim, int(err.nan_particle))}), step {int(err.nan_step)},"
+                           f" t = {(int(err.nan_step) + 1) * dt:.4g} us")
+            else:
+                err_msg = (f"CFL violated at particle {int(err.cfl_particle)} ({_body_of(sim, int(err.cfl_particle))}),"
+                           f" step {int(err.cfl_step)}, t = {(int(err.cfl_step) + 1) * dt:.4g} us:"
+                           f" dt = {dt:.4g} us is {float(err.cfl_ratio):.2f} x the stable step;"
+                           " lower run.cfl or set run.dt")
+        ts.append(rec[0]); gs.append(rec[1]); es.append(rec[2]); ms.append(rec[3])
+        if writer is not None:
+            writer.append(rec[0], rec[1], rec[2], rec[3], new)
+        if bar is not None:
+            bar.update(m * n_inner)
+        carry = new
+        done += m
+        if err_msg:
+            break
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - t0
+    sim = dataclasses.replace(sim, carry=carry)
+    cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)  # noqa: E731
+    g = cat(gs, (0, len(sim.gauges)))
+    res = Result(time=cat(ts, (0,)), gauges={gg.name: g[:, k] for k, gg in enumerate(sim.gauges)},
+                 energy=cat(es, (0, 5)), momentum=cat(ms, (0, sim.static.dim)), sim=sim,
+                 steps=int(carry.step), wall_s=wall, jit_s=jit_s, n_rebuild_reallocs=reallocs,
+                 initial_energy=_initial_energy_from(sim))
+    if writer is not None:
+        writer.close(res, error=err_msg)
+    if err_msg:
+        raise SimulationError(err_msg)
+    return res
+
+
+def _initial_energy_from(sim):
+    return float(sim.meta.get("initial_energy", 0.0))
+
+
+def _body_of(sim, i):
+    for b in sim.meta.get("bodies", []):
+        a, z = b["slice"]
+        if a <= i < z:
+            return f"{b['name']} particle {i - a}, X = {np.asarray(sim.geom.X[i]).round(6).tolist()} cm"
+    return "?"

@@ -1,0 +1,219 @@
+"""Run outputs: ``result.h5``, ``gauges.csv``, ``energy.csv``, ``gauges.png``,
+``summary.json``.
+
+The :class:`RunWriter` appends to HDF5 (resizable datasets, flushed) and to
+the CSV files after every chunk, so an interrupted or failed run keeps all it
+computed.  Every HDF5 dataset has a ``units`` attribute.  ``gauges.csv`` has
+the header ``time_us,<gauge>_<unit>,...`` with stress in GPa, compression
+positive, time from the start of the run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+
+import h5py
+import jax
+import numpy as np
+
+from . import __version__
+from .integrate import particle_field
+
+__all__ = ["RunWriter", "gauge_units", "provenance"]
+
+ENERGY_COLUMNS = ("kinetic", "internal", "contact", "hourglass", "boundary_work")
+# internal energy unit: Mbar·cm³ (per cm² in 1-D, per cm in 2-D); 1 Mbar·cm³ = 1e5 J
+_ENERGY_UNIT = {1: "Mbar*cm^3/cm^2", 2: "Mbar*cm^3/cm", 3: "Mbar*cm^3"}
+
+
+def gauge_units(field):
+    """(scale from internal, unit label) for a gauge field."""
+    if field.startswith("stress_") or field == "pressure":
+        return 100.0, "GPa"
+    if field.startswith("velocity_"):
+        return 1e4, "m/s"
+    if field == "displacement_x":
+        return 10.0, "mm"
+    if field == "density":
+        return 1.0, "g/cc"
+    if field == "internal_energy":
+        return 100.0, "GJ/m3"
+    return 1.0, "1"
+
+
+def provenance(argv=None):
+    try:
+        git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                             cwd=os.path.dirname(__file__), timeout=5).stdout.strip() or None
+    except Exception:  # noqa: BLE001 - provenance is best effort
+        git = None
+    dev = jax.devices()[0]
+    return {
+        "jaxsph_version": __version__, "git_hash": git, "jax_version": jax.__version__,
+        "python": platform.python_version(), "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
+        "command_line": " ".join(argv if argv is not None else sys.argv),
+    }
+
+
+class RunWriter:
+    """Incremental writer for one run directory."""
+
+    def __init__(self, out_dir, sim, config_toml: str | None = None, snapshots: int = 5,
+                 n_out_expected: int | None = None, argv=None):
+        os.makedirs(out_dir, exist_ok=True)
+        self.dir = out_dir
+        self.sim = sim
+        self.argv = argv
+        if config_toml is not None:
+            with open(os.path.join(out_dir, "config.toml"), "w") as f:
+                f.write(config_toml)
+        self.h5 = h5py.File(os.path.join(out_dir, "result.h5"), "w")
+        ng = len(sim.gauges)
+        d = sim.static.dim
+        h = self.h5
+        h.attrs["jaxsph_version"] = __version__
+        h.attrs["dim"] = d
+        self.t = h.create_dataset("time", (0,), maxshape=(None,), dtype="f8")
+        self.t.attrs["units"] = "us"
+        grp = h.create_group("gauges")
+        self.g = {}
+        self.scales = []
+        for gg in sim.gauges:
+            sc, unit = gauge_units(gg.field)
+            ds = grp.create_dataset(gg.name, (0,), maxshape=(None,), dtype="f8")
+            ds.attrs["units"] = unit
+            ds.attrs["field"] = gg.field
+            ds.attrs["particles"] = np.asarray(gg.particles)
+            self.g[gg.name] = ds
+            self.scales.append((sc, unit))
+        self.e = h.create_dataset("energy", (0, 5), maxshape=(None, 5), dtype="f8")
+        self.e.attrs["units"] = _ENERGY_UNIT[d]
+        self.e.attrs["columns"] = ",".join(ENERGY_COLUMNS)
+        self.m = h.create_dataset("momentum", (0, d), maxshape=(None, d), dtype="f8")
+        self.m.attrs["units"] = "g*cm/us" + {1: " per cm^2", 2: " per cm", 3: ""}[d]
+        geo = h.create_group("reference")
+        for name, arr, unit in (("X", sim.geom.X, "cm"), ("mass", sim.geom.mass, "g"),
+                                ("spacing", sim.geom.spacing[: sim.static.n], "cm")):
+            ds = geo.create_dataset(name, data=np.asarray(arr, float))
+            ds.attrs["units"] = unit
+        self.snap = h.create_group("snapshots")
+        self.snap_every = max(1, (n_out_expected or 1) // max(snapshots, 1)) if snapshots else None
+        self.n_written = 0
+        self.n_snap = 0
+        self.gcsv = open(os.path.join(out_dir, "gauges.csv"), "w")
+        self.gcsv.write("time_us," + ",".join(f"{gg.name}_{sc[1]}" for gg, sc in zip(sim.gauges, self.scales)) + "\n")
+        self.ecsv = open(os.path.join(out_dir, "energy.csv"), "w")
+        self.ecsv.write("time_us," + ",".join(ENERGY_COLUMNS) + ",total,balance_error,balance_error_rel\n")
+        self.e0 = float(sim.meta.get("initial_energy", 0.0))
+        self.h5.flush()
+
+    def _grow(self, ds, k):
+        ds.resize((ds.shape[0] + k,) + ds.shape[1:])
+
+    def append(self, t, g, e, m, carry):
+        k = len(t)
+        if k == 0:
+            return
+        for ds, val in ((self.t, t), (self.e, e), (self.m, m)):
+            self._grow(ds, k)
+            ds[-k:] = val
+        for j, gg in enumerate(self.sim.gauges):
+            ds = self.g[gg.name]
+            self._grow(ds, k)
+            ds[-k:] = g[:, j] * self.scales[j][0]
+        for row in range(k):
+            vals = ",".join(f"{g[row, j] * self.scales[j][0]:.8g}" for j in range(g.shape[1]))
+            self.gcsv.write(f"{t[row]:.6f},{vals}\n")
+            tot = float(e[row, :4].sum() - e[row, 4])
+            bal = tot - self.e0
+            rel = bal / self.e0 if self.e0 else 0.0
+            self.ecsv.write(f"{t[row]:.6f}," + ",".join(f"{x:.8g}" for x in e[row]) + f",{tot:.8g},{bal:.4g},{rel:.4g}\n")
+        self.n_written += k
+        if self.snap_every and (self.n_written // self.snap_every) > self.n_snap:
+            self.snapshot(carry)
+        self.gcsv.flush()
+        self.ecsv.flush()
+        self.h5.flush()
+
+    def snapshot(self, carry):
+        st = carry.state
+        grp = self.snap.create_group(f"{self.n_snap:04d}")
+        grp.attrs["time_us"] = float(st.t)
+        sim = self.sim
+        fields = {
+            "x": (np.asarray(sim.geom.X + st.u), "cm"),
+            "v": (np.asarray(st.v) * 1e4, "m/s"),
+            "stress_xx": (np.asarray(particle_field("stress_xx", st, sim.geom, sim.params, sim.static)) * 100, "GPa"),
+            "pressure": (np.asarray(st.p) * 100, "GPa"),
+            "density": (np.asarray(particle_field("density", st, sim.geom, sim.params, sim.static)), "g/cc"),
+            "eps_p": (np.asarray(st.eps_p), "1"),
+            "damage": (np.asarray(particle_field("damage", st, sim.geom, sim.params, sim.static)), "1"),
+        }
+        for name, (arr, unit) in fields.items():
+            ds = grp.create_dataset(name, data=arr)
+            ds.attrs["units"] = unit
+        self.n_snap += 1
+
+    def close(self, res, error=None, extra=None):
+        self.snapshot(res.sim.carry) if self.n_written else None
+        self.h5.attrs["error"] = error or ""
+        self.h5.close()
+        self.gcsv.close()
+        self.ecsv.close()
+        self.write_summary(res, error, extra)
+        try:
+            self.plot(res)
+        except Exception as exc:  # noqa: BLE001 - a plot must never lose results
+            print(f"warning: plot failed: {exc}", file=sys.stderr)
+
+    def write_summary(self, res, error=None, extra=None):
+        sim = res.sim
+        peaks = {}
+        for gg in sim.gauges:
+            sc, unit = gauge_units(gg.field)
+            vals = res.gauges[gg.name] * sc
+            peaks[gg.name] = {f"peak_{unit}": float(vals.max()) if len(vals) else None}
+        bal = res.energy_balance
+        summary = {
+            "problem": sim.meta.get("problem"),
+            "impact_time_us": sim.meta.get("impact_time_us"),
+            "steps": res.steps, "dt_us": sim.dt, "t_end_us": float(res.time[-1]) if len(res.time) else 0.0,
+            "n_particles": sim.meta["n_particles"], "n_ghosts": sim.meta["n_ghosts"],
+            "n_bonds": sim.meta["n_bonds"], "dim": sim.static.dim,
+            "wall_s": round(res.wall_s, 3), "jit_s": round(res.jit_s, 3),
+            "gauges": peaks,
+            **{f"{k}_peak_GPa": v.get("peak_GPa") for k, v in peaks.items() if "peak_GPa" in v},
+            "energy_balance_max_rel": float(np.max(np.abs(bal)) / res.initial_energy) if len(bal) and res.initial_energy else None,
+            "contact_reallocations": res.n_rebuild_reallocs,
+            "error": error,
+            "provenance": {**provenance(self.argv), "dtype": sim.meta["dtype"]},
+        }
+        if extra:
+            summary.update(extra)
+        with open(os.path.join(self.dir, "summary.json"), "w") as f:
+            json.dump(summary, f, indent=2)
+
+    def plot(self, res):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        for gg in res.sim.gauges:
+            sc, unit = gauge_units(gg.field)
+            if unit != "GPa":
+                continue
+            ax.plot(res.time, res.gauges[gg.name] * sc, label=gg.name, lw=1.2)
+        ax.set_xlabel("time (µs, from the start of the run)")
+        ax.set_ylabel("longitudinal stress (GPa, compression +)")
+        ax.set_title(f"jaxsph {res.sim.meta.get('problem', '')} — {res.sim.static.dim}-D")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(os.path.join(self.dir, "gauges.png"), dpi=120)
+        plt.close(fig)

@@ -1,0 +1,123 @@
+"""Current-configuration neighbour search of fixed capacity (for contact).
+
+A Verlet list built from a hashed cell list, in the manner of jax-md's
+``partition`` module: shapes are static (``capacity`` partners per particle,
+``cell_capacity`` particles per hash bucket), the build runs under ``jit``,
+and overflow is recorded in a flag that the Python driver checks between
+jitted chunks; it then re-allocates and re-runs the chunk, so no pair is ever
+dropped silently.  The list is rebuilt when any particle has moved more than
+half the skin since the last build.
+
+Candidates are every extended particle (ghosts included) within
+``r_search = r_contact + skin`` of a real particle, *bonded ones included*:
+each entry remembers the bond slot that joins the pair (``-1`` if none), so
+that a bond broken later by damage turns into a contact pair without a
+rebuild.  Hash buckets that collide only add candidates, which the distance
+test removes.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["ContactList", "build_contact_list", "needs_rebuild"]
+
+_PRIMES = (73856093, 19349663, 83492791)
+
+
+class ContactList(eqx.Module):
+    """``idx [N, C]`` partner (extended index; padding = self), ``valid [N, C]``,
+    ``slot [N, C]`` bond slot joining the pair or ``-1``, ``x_build [Ne, d]``
+    positions at the last build, ``overflow`` (bool), ``max_count`` (int, the
+    largest number of partners seen, for re-allocation), ``n_builds``."""
+
+    idx: jax.Array
+    valid: jax.Array
+    slot: jax.Array
+    x_build: jax.Array
+    overflow: jax.Array
+    max_count: jax.Array
+    n_builds: jax.Array
+
+
+def _hash(cells, table_size):
+    d = cells.shape[-1]
+    h = jnp.zeros(cells.shape[:-1], jnp.uint32)
+    for a in range(d):
+        h = h ^ (cells[..., a].astype(jnp.uint32) * jnp.uint32(_PRIMES[a]))
+    return (h % jnp.uint32(table_size)).astype(jnp.int32)
+
+
+def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
+                       prev: ContactList | None = None):
+    """Build the list for real particles ``0..n_real-1`` against all of
+    ``x_ext [Ne, d]``.  ``r_search`` is a Python/array scalar (cm)."""
+    ne, d = x_ext.shape
+    cell = r_search
+    cells = jnp.floor(x_ext / cell).astype(jnp.int32)
+    h = _hash(cells, table_size)
+    order = jnp.argsort(h)
+    hs = h[order]
+    offsets = jnp.array(list(itertools.product((-1, 0, 1), repeat=d)), jnp.int32)  # [M, d]
+    nc = cells[:n_real, None, :] + offsets[None]  # [N, M, d]
+    hn = _hash(nc, table_size)  # [N, M]
+    # Skip a bucket already visited by an earlier offset (hash collisions).
+    m = offsets.shape[0]
+    earlier = jnp.tril(jnp.ones((m, m), bool), -1)
+    dup = jnp.any((hn[:, :, None] == hn[:, None, :]) & earlier[None], axis=-1)
+    start = jnp.searchsorted(hs, hn, side="left")  # [N, M]
+    k = jnp.arange(cell_capacity)
+    pos = start[..., None] + k  # [N, M, cap]
+    posc = jnp.clip(pos, 0, ne - 1)
+    in_bucket = (pos < ne) & (hs[posc] == hn[..., None]) & ~dup[..., None]
+    # bucket overflow: the entry after the last slot still belongs to the bucket
+    after = jnp.clip(start + cell_capacity, 0, ne - 1)
+    bucket_over = jnp.any((start + cell_capacity < ne) & (hs[after] == hn) & ~dup)
+    cand = order[posc].reshape(n_real, -1)
+    ok = in_bucket.reshape(n_real, -1)
+    i = jnp.arange(n_real)
+    r = jnp.linalg.norm(x_ext[cand] - x_ext[:n_real, None, :], axis=-1)
+    ok = ok & (cand != i[:, None]) & (r < r_search)
+    count = ok.sum(axis=1)
+    # compact: valid entries first (stable), keep `capacity`
+    keyv = jnp.where(ok, 0, 1)
+    sel = jnp.argsort(keyv, axis=1, stable=True)[:, :capacity]
+    idx = jnp.take_along_axis(cand, sel, axis=1)
+    valid = jnp.take_along_axis(ok, sel, axis=1)
+    idx = jnp.where(valid, idx, i[:, None])
+    # bond slot joining (i, idx) or -1
+    eq = (idx[:, :, None] == nbr[:, None, :]) & mask[:, None, :]
+    slot = jnp.where(jnp.any(eq, -1), jnp.argmax(eq, -1), -1)
+    slot = jnp.where(valid, slot, -1)
+    overflow = (jnp.max(count) > capacity) | bucket_over
+    max_count = jnp.max(count)
+    n_builds = jnp.asarray(1, jnp.int32)
+    if prev is not None:
+        overflow = overflow | prev.overflow
+        max_count = jnp.maximum(max_count, prev.max_count)
+        n_builds = prev.n_builds + 1
+    return ContactList(idx=idx, valid=valid, slot=slot, x_build=x_ext, overflow=overflow,
+                       max_count=max_count, n_builds=n_builds)
+
+
+def needs_rebuild(x_ext, clist: ContactList, skin):
+    """True when some particle moved more than ``skin/2`` since the build."""
+    disp = jnp.max(jnp.sum((x_ext - clist.x_build) ** 2, axis=-1))
+    return disp > (0.5 * skin) ** 2
+
+
+def brute_force_pairs(x_ext, n_real, r_search):
+    """All ``(i, j)`` with ``|x_i - x_j| < r_search`` (numpy, for tests)."""
+    x = np.asarray(x_ext)
+    out = set()
+    for i in range(n_real):
+        r = np.linalg.norm(x - x[i], axis=1)
+        for j in np.nonzero(r < r_search)[0]:
+            if j != i:
+                out.add((i, int(j)))
+    return out

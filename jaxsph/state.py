@@ -1,0 +1,155 @@
+"""Particle state, parameters and static configuration (all ``eqx.Module``).
+
+Three kinds of data (STYLE.md):
+
+- :class:`Params` — every physical constant that might be calibrated, as array
+  leaves (``jax.grad`` with respect to any of them works);
+- :class:`Geometry` — reference-configuration arrays fixed at set-up (masses,
+  bonds, kernel gradients, ghosts, boundary conditions, gauges); arrays, but
+  not meant to be differentiated;
+- :class:`Static` — counts, dimension, model switches, capacities
+  (``eqx.field(static=True)``; changing them recompiles);
+
+and :class:`State`, the evolving particle fields.  Units: cm, g, µs, Mbar.
+Shapes: ``N`` real particles, ``G`` ghosts, ``Ne = N + G``, ``K`` bond slots,
+``d`` dimension.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .eos import AbstractEOS
+from .strength import AbstractStrength
+
+__all__ = ["Material", "DamageParams", "Params", "Geometry", "Static", "State", "Ledger"]
+
+
+class Material(eqx.Module):
+    """A material: reference density, EOS and strength model."""
+
+    rho0: jax.Array  # g/cm³
+    eos: AbstractEOS
+    strength: AbstractStrength
+    name: str = eqx.field(static=True, default="material")
+
+
+class DamageParams(eqx.Module):
+    """Bond-damage constants (used by the fracture model; inert when
+    ``Static.damage == "none"``)."""
+
+    spall_strength: jax.Array  # Σ, Mbar
+    d_crit: jax.Array  # cm
+    steps_to_failure: jax.Array  # linear law
+    width: jax.Array  # smoothing width of the differentiable mode (0 = hard)
+
+
+class Params(eqx.Module):
+    """Differentiable constants."""
+
+    materials: tuple[Material, ...]
+    dt: jax.Array  # µs, fixed for a run
+    q1: jax.Array  # quadratic bulk viscosity coefficient (DYNA Q1)
+    q2: jax.Array  # linear bulk viscosity coefficient (DYNA Q2)
+    hourglass: jax.Array  # Ganzenmüller α (0 = off)
+    contact_stiffness: jax.Array  # multiplier on the impedance-matched spring
+    contact_q1: jax.Array  # contact damping, quadratic
+    contact_q2: jax.Array  # contact damping, linear
+    damage: DamageParams
+
+
+class Geometry(eqx.Module):
+    """Reference configuration (set-up time) — see module docstring."""
+
+    # --- particles (real) ---
+    X: jax.Array  # [N, d] cm
+    mass: jax.Array  # [N] g
+    spacing: jax.Array  # [Ne] cm, the particle's lattice spacing ℓ0
+    V0: jax.Array  # [Ne] cm³ (cm² in 2-D, cm in 1-D: per unit area/length)
+    # --- per extended particle, for contact ---
+    K_c: jax.Array  # [Ne] Mbar, contact modulus of the particle's material
+    rho_c: jax.Array  # [Ne] g/cm³
+    c_c: jax.Array  # [Ne] cm/µs
+    body_e: jax.Array  # [Ne] int body ids
+    # --- ghosts ---
+    ghost_src: jax.Array  # [G] int
+    ghost_sign: jax.Array  # [G, d]
+    ghost_offset: jax.Array  # [G, d] cm
+    # --- bonds ---
+    nbr: jax.Array  # [N, K] int, index into extended arrays
+    mask: jax.Array  # [N, K] bool
+    partner_row: jax.Array  # [N, K] int
+    partner_slot: jax.Array  # [N, K] int
+    dX: jax.Array  # [N, K, d] cm, X_j - X_i
+    grad0: jax.Array  # [N, K, d] 1/cm^(d+1), ∇_{X_i} W(X_i - X_j, h_ij)
+    w0: jax.Array  # [N, K] 1/cm^d, W(|X_ij|, h_ij)
+    area0: jax.Array  # [N, K] |A_ij| = V0_i V0_j |∇₀W_ij| (Swegle interaction area)
+    # --- boundary conditions ---
+    bc_mask: jax.Array  # [N, d] bool, prescribed velocity component
+    bc_value: jax.Array  # [N, d] cm/µs
+    wall_point: jax.Array  # [Nw, d] cm
+    wall_normal: jax.Array  # [Nw, d] unit, pointing into the material
+    # --- gauges ---
+    gauge_idx: jax.Array  # [Ng, P] int
+    gauge_w: jax.Array  # [Ng, P] weights (rows sum to 1)
+
+
+class Static(eqx.Module):
+    """Hashable, compile-time configuration."""
+
+    dim: int = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    n_ghost: int = eqx.field(static=True)
+    body_slices: tuple = eqx.field(static=True)  # ((start, stop, material_index), ...)
+    correction: bool = eqx.field(static=True, default=True)
+    contact: bool = eqx.field(static=True, default=True)
+    contact_capacity: int = eqx.field(static=True, default=16)
+    cell_capacity: int = eqx.field(static=True, default=8)
+    contact_skin: float = eqx.field(static=True, default=0.5)  # in units of the max spacing
+    hash_size: int = eqx.field(static=True, default=1024)
+    hourglass: bool = eqx.field(static=True, default=False)
+    damage: str = eqx.field(static=True, default="none")
+    gauge_fields: tuple = eqx.field(static=True, default=())
+    lock_transverse: bool = eqx.field(static=True, default=False)
+
+    @property
+    def n_ext(self) -> int:
+        return self.n + self.n_ghost
+
+
+class Ledger(eqx.Module):
+    """Cumulative energy terms (Mbar·cm³ per unit area/length in 1-D/2-D)."""
+
+    boundary_work: jax.Array  # work done on the particles by BCs and walls' damping
+    contact_dissipated: jax.Array  # energy removed by contact damping
+    hourglass_work: jax.Array  # energy removed by hourglass forces
+
+
+class State(eqx.Module):
+    """Evolving fields at step ``n`` (velocities at ``n - 1/2``)."""
+
+    t: jax.Array  # µs
+    u: jax.Array  # [N, d] displacement x - X
+    v: jax.Array  # [N, d] velocity at the last half step
+    s: jax.Array  # [N, d, d] deviatoric Cauchy stress
+    p: jax.Array  # [N] pressure
+    q: jax.Array  # [N] bulk artificial viscosity
+    E: jax.Array  # [N] internal energy per reference volume
+    eps_p: jax.Array  # [N] equivalent plastic strain
+    F: jax.Array  # [N, d, d] deformation gradient
+    d: jax.Array  # [N, d, d] rate of deformation at the last half step
+    D: jax.Array  # [N, K] bond damage
+    flag: jax.Array  # [N, K] damage initiation flag
+    ledger: Ledger
+
+    @property
+    def J(self):
+        return jnp.linalg.det(self.F)
+
+    def cauchy(self, with_q: bool = True):
+        """Cauchy stress ``σ = -(p + q) I + s`` ``[N, d, d]`` (tension positive)."""
+        d = self.s.shape[-1]
+        pq = self.p + (self.q if with_q else 0.0)
+        return self.s - pq[:, None, None] * jnp.eye(d, dtype=self.s.dtype)

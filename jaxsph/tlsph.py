@@ -1,0 +1,134 @@
+"""Total Lagrangian SPH kinematics and internal forces (SPEC §2, thesis §3.4).
+
+All sums run over the reference bond list ``nbr[N, K]``; a bond's weight
+``wb[N, K]`` is 1 for an intact bond and 0 for padding or a broken bond, so a
+broken bond leaves every sum (force, ``F``, ``Ḟ``, ``L``).  The damage factor
+``(1 - D)`` scales the force only [thesis §7.5].
+
+Conventions: ``g_ij = ∇_{X_i} W(X_i - X_j, h_ij)``; corrected gradient
+``g̃_ij = L_i g_ij`` with ``L_i = (Σ_j V0_j g_ij ⊗ (X_j - X_i))^{-1}``, so
+that ``Σ_j V0_j (φ_j - φ_i) g̃_ij`` is exact for linear ``φ``.
+
+Force (PK1 ``P = J σ F^{-T}``)::
+
+    f_i = Σ_j (1 - D_ij) V0_i V0_j (P_i g̃_ij - P_j g̃_ji)
+        = Σ_j (1 - D_ij) V0_i V0_j (P_i L_i + P_j L_j) g_ij      (g_ji = -g_ij)
+
+which is antisymmetric pair by pair (momentum is conserved to round-off) and
+does work ``-Σ_i V0_i P_i : Ḟ_i`` exactly when ``D = 0`` (energy-consistent).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = [
+    "extend_vector",
+    "extend_tensor",
+    "extend_scalar",
+    "correction_matrix",
+    "gradient_sum",
+    "internal_force",
+    "hourglass_force",
+]
+
+
+def extend_scalar(a, geom):
+    """``[N] -> [Ne]``: append ghost copies."""
+    return jnp.concatenate([a, a[geom.ghost_src]])
+
+
+def extend_vector(a, geom):
+    """``[N, d] -> [Ne, d]``: ghosts carry the reflected vector ``R a``."""
+    return jnp.concatenate([a, a[geom.ghost_src] * geom.ghost_sign])
+
+
+def extend_tensor(a, geom):
+    """``[N, d, d] -> [Ne, d, d]``: ghosts carry ``R a R``."""
+    sg = geom.ghost_sign
+    return jnp.concatenate([a, a[geom.ghost_src] * sg[:, :, None] * sg[:, None, :]])
+
+
+def _safe_inverse(M, fallback_tol=1e-3):
+    """Inverse of ``[N, d, d]``; where ``|det M|`` is tiny relative to the
+    scale of ``M`` (too few bonds left, e.g. after fracture) fall back to the
+    identity (uncorrected gradient), never NaN."""
+    d = M.shape[-1]
+    eye = jnp.eye(d, dtype=M.dtype)
+    det = jnp.linalg.det(M)
+    scale = jnp.max(jnp.abs(M), axis=(-2, -1)) ** d
+    ok = jnp.abs(det) > fallback_tol * jnp.maximum(scale, 1e-30)
+    Msafe = jnp.where(ok[:, None, None], M, eye)
+    return jnp.where(ok[:, None, None], jnp.linalg.inv(Msafe), eye)
+
+
+def correction_matrix(geom, wb, correction: bool = True):
+    """``L_i [N, d, d]`` from intact bonds ``wb [N, K]`` (identity if off)."""
+    n, _, d = geom.grad0.shape
+    if not correction:
+        return jnp.broadcast_to(jnp.eye(d, dtype=geom.grad0.dtype), (n, d, d))
+    V0j = geom.V0[geom.nbr] * wb
+    M = jnp.einsum("nk,nka,nkb->nab", V0j, geom.grad0, geom.dX)
+    return _safe_inverse(M)
+
+
+def corrected_gradient(geom, L):
+    """``g̃ [N, K, d] = L_i g_ij``."""
+    return jnp.einsum("nab,nkb->nka", L, geom.grad0)
+
+
+def gradient_sum(field_ext, field, gt, geom, wb):
+    """``Σ_j wb V0_j (φ_j - φ_i) ⊗ g̃_ij`` for a vector field ``[N, d]``.
+
+    ``field_ext [Ne, d]``, returns ``[N, d, d]``.  Used for ``F - I`` (with
+    displacements) and ``Ḟ`` (with velocities).
+    """
+    dphi = field_ext[geom.nbr] - field[:, None, :]
+    V0j = geom.V0[geom.nbr] * wb
+    return jnp.einsum("nk,nka,nkb->nab", V0j, dphi, gt)
+
+
+def internal_force(P, L, geom, force_weight):
+    """TL-SPH internal force ``f [N, d]`` (see module docstring).
+
+    ``P, L [N, d, d]`` real particles; ``force_weight [N, K]`` is
+    ``(1 - D) · intact``.
+    """
+    B = jnp.einsum("nab,nbc->nac", P, L)  # P_i L_i
+    Be = jnp.concatenate(
+        [B, B[geom.ghost_src] * geom.ghost_sign[:, :, None] * geom.ghost_sign[:, None, :]]
+    ) if geom.ghost_src.shape[0] else B
+    V0i = geom.V0[: B.shape[0]]
+    coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
+    Bsum = B[:, None] + Be[geom.nbr]  # [N, K, d, d]
+    return jnp.einsum("nk,nkab,nkb->na", coef, Bsum, geom.grad0)
+
+
+def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
+    """Ganzenmüller (2015) hourglass control, as in LAMMPS' TLSPH.
+
+    For each bond the error of the linear prediction ``ε_i = F_i X_ij - x_ij``
+    is projected on the bond, ``δ_i = ε_i·x̂_ij`` (and ``δ_j`` from ``j``'s
+    side); the pair force is
+    ``f_i = -½ α V0_i V0_j W0_ij E_ij (δ_i + δ_j)/|X_ij|² x̂_ij``,
+    antisymmetric and scaled by bond integrity ``wb`` so that it stops acting
+    across cracks.  ``modulus`` is a Young's modulus per particle (Mbar).
+    Returns ``[N, d]``.
+    """
+    Fe = jnp.concatenate(
+        [F, F[geom.ghost_src] * geom.ghost_sign[:, :, None] * geom.ghost_sign[:, None, :]]
+    ) if geom.ghost_src.shape[0] else F
+    xij = x_ext[geom.nbr] - x[:, None, :]
+    r = jnp.linalg.norm(xij, axis=-1)
+    rs = jnp.where(r > 0, r, 1.0)
+    xhat = xij / rs[..., None]
+    pred_i = jnp.einsum("nab,nkb->nka", F, geom.dX)
+    pred_j = jnp.einsum("nkab,nkb->nka", Fe[geom.nbr], geom.dX)
+    delta = jnp.sum((pred_i - xij) * xhat, -1) + jnp.sum((pred_j - xij) * xhat, -1)
+    R2 = jnp.sum(geom.dX**2, -1)
+    R2 = jnp.where(R2 > 0, R2, 1.0)
+    Emod = 0.5 * (modulus_i[:, None] + modulus_e[geom.nbr])
+    V0i = geom.V0[: x.shape[0]]
+    c = 0.5 * alpha * wb * V0i[:, None] * geom.V0[geom.nbr] * geom.w0 * Emod / R2
+    return -jnp.einsum("nk,nka->na", c * delta, xhat)
