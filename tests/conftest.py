@@ -1,0 +1,39 @@
+"""Test configuration: float64 on CPU, shared (session-cached) runs."""
+
+import os
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_dtype_promotion", "standard")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from jaxsph import api  # noqa: E402
+
+_CACHE = {}
+
+
+def panov_run(dim=1, **sets):
+    """Run (once per session and argument set) a Panov case; returns the Result."""
+    key = (dim, tuple(sorted(sets.items())))
+    if key not in _CACHE:
+        cfg = api.config_for("panov", dim=dim, **sets)
+        _CACHE[key] = api.simulate(cfg)
+    return _CACHE[key]
+
+
+def arrival(t, g, frac=0.5, level=None):
+    """First time the trace reaches ``level`` (default ``frac`` of its maximum),
+    linearly interpolated."""
+    thr = frac * np.max(g) if level is None else level
+    k = int(np.argmax(g >= thr))
+    if k == 0:
+        return t[0]
+    return t[k - 1] + (thr - g[k - 1]) * (t[k] - t[k - 1]) / (g[k] - g[k - 1])
+
+
+@pytest.fixture(scope="session")
+def panov1d():
+    return panov_run(1)

@@ -1,0 +1,76 @@
+"""Reference bond lists, symmetry ghosts and the current-configuration search."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import bonds, builder, neighbours
+
+
+def _two_bodies(dim, rng):
+    dx = 0.1
+    A = builder.lattice_block([0.0] * dim, [0.8] + [0.5] * (dim - 1), dx, dim)
+    B = builder.lattice_block([0.85] + [0.0] * (dim - 1), [1.4] + [0.5] * (dim - 1), dx, dim)
+    X = np.concatenate([A, B]) + rng.normal(0, 0.01, (len(A) + len(B), dim))
+    body = np.r_[np.zeros(len(A), int), np.ones(len(B), int)]
+    h = 1.3 * dx * (1 + 0.1 * rng.random(len(X)))
+    return X, h, body
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_bonds_equal_brute_force(dim):
+    rng = np.random.default_rng(dim)
+    X, h, body = _two_bodies(dim, rng)
+    t = bonds.build_bonds(X, h, body, kappa=2.0)
+    got = {(i, int(j)) for i in range(len(X)) for j, m in zip(t.nbr[i], t.mask[i]) if m}
+    assert got == bonds.brute_force_bonds(X, h, body, 2.0)
+    # partner copy: row partner_row, slot partner_slot points back at i
+    for i in range(len(X)):
+        for k in np.nonzero(t.mask[i])[0]:
+            assert t.nbr[t.partner_row[i, k], t.partner_slot[i, k]] == i
+
+
+def test_ghost_partners_are_mirror_bonds():
+    dx = 0.1
+    X = builder.lattice_block([0, 0], [0.6, 0.6], dx, 2)
+    planes = (bonds.SymmetryPlane(1, 0.0), bonds.SymmetryPlane(1, 0.6))
+    g = bonds.make_ghosts(X, planes, band=2 * 1.3 * dx)
+    t = bonds.build_bonds(X, np.full(len(X), 1.3 * dx), np.zeros(len(X), int), 2.0, g)
+    Xe = np.concatenate([X, g.X])
+    assert g.n > 0
+    # a ghost's reference position is the reflection of its source
+    np.testing.assert_allclose(g.X, g.sign * X[g.src] + g.offset)
+    # the partner copy of bond (i, e) has the same length and mirrored direction
+    for i in range(len(X)):
+        for k in np.nonzero(t.mask[i])[0]:
+            r, s = t.partner_row[i, k], t.partner_slot[i, k]
+            assert t.mask[r, s]
+            np.testing.assert_allclose(np.linalg.norm(t.dX[r, s]), np.linalg.norm(t.dX[i, k]), rtol=1e-12)
+    # with mirror ghosts the planes y = 0, 0.6 are not surfaces: every particle of
+    # an x-column has the same bond count (only the x faces are free)
+    counts = t.mask.sum(1).reshape(6, 6)  # [ix, iy]
+    assert np.all(counts == counts[:, :1])
+
+
+def test_no_bonds_is_a_clear_error():
+    X = builder.lattice_block([0.0], [1.0], 0.1, 1)
+    with pytest.raises(ValueError, match="has no bonds"):
+        bonds.build_bonds(X, np.full(len(X), 0.04), np.zeros(len(X), int), 2.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_contact_list_equals_brute_force(dim):
+    rng = np.random.default_rng(10 + dim)
+    n = 300 if dim == 2 else 400
+    x = rng.random((n, dim)) * (n ** (1 / dim)) * 0.1
+    nbr = np.tile(np.arange(n)[:, None], (1, 1))
+    mask = np.zeros((n, 1), bool)
+    r = 0.15
+    cl = neighbours.build_contact_list(jnp.asarray(x), n, jnp.asarray(nbr), jnp.asarray(mask), r,
+                                       capacity=64, cell_capacity=32, table_size=1024)
+    assert not bool(cl.overflow)
+    got = {(i, int(j)) for i in range(n) for j, v in zip(np.asarray(cl.idx[i]), np.asarray(cl.valid[i])) if v}
+    assert got == neighbours.brute_force_pairs(x, n, r)
+    small = neighbours.build_contact_list(jnp.asarray(x), n, jnp.asarray(nbr), jnp.asarray(mask), r,
+                                          capacity=2, cell_capacity=32, table_size=1024)
+    assert bool(small.overflow)  # never silently drops pairs

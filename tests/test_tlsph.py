@@ -1,0 +1,102 @@
+"""TL-SPH operators: patch test, correction-matrix numbers, conservation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import builder, contact, materials, tlsph
+from jaxsph.bonds import SymmetryPlane
+from jaxsph.integrate import advance, extended_positions
+
+
+def _block(dim, planes=False, dtype=jnp.float64, vel=None):
+    cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"], dtype)
+    dx = 0.01
+    X = builder.lattice_block([0.0] * dim, [0.08] * dim, dx, dim)
+    sp = [SymmetryPlane(a, 0.0) for a in range(1, dim)] if planes else []
+    body = builder.Body("b", X, dx, 0, vel if vel is not None else (0.0,) * dim)
+    return builder.assemble([body], (cu,), dim=dim, symmetry_planes=sp, dtype=dtype)
+
+
+@pytest.mark.parametrize("dim,planes", [(1, False), (2, False), (3, False), (2, True), (3, True)])
+def test_patch_linear_field_exact_everywhere(dim, planes):
+    """Corrected gradients reproduce grad(u) = A for u = A X at every particle,
+    free surfaces (and symmetry planes, for an A that respects them) included."""
+    sim = _block(dim, planes)
+    g = sim.geom
+    rng = np.random.default_rng(0)
+    A = rng.normal(0, 0.01, (dim, dim))
+    if planes:  # a field symmetric about the planes: no shear across them
+        for a in range(1, dim):
+            A[a, :a] = A[:a, a] = 0.0
+            A[a, a + 1:] = A[a + 1:, a] = 0.0
+    u = jnp.asarray(np.asarray(g.X) @ A.T)
+    wb = g.mask.astype(u.dtype)
+    L = tlsph.correction_matrix(g, wb)
+    gt = tlsph.corrected_gradient(g, L)
+    ue = tlsph.extend_vector(u, g)
+    if planes:  # ghost displacement: reflected field about the planes through 0
+        pass
+    grad = tlsph.gradient_sum(ue, u, gt, g, wb)
+    np.testing.assert_allclose(np.asarray(grad), np.broadcast_to(A, grad.shape), atol=1e-13)
+
+
+def test_correction_numbers_1d():
+    """SPEC §2: Σ V0_j g_ij (X_j - X_i) is 1.02 in a 1-D interior with
+    h = 1.3 Δx and about 0.5 at a free surface (cubic spline)."""
+    sim = _block(1)
+    g = sim.geom
+    M = np.einsum("nk,nka,nkb->nab", np.asarray(g.V0[g.nbr] * g.mask), np.asarray(g.grad0), np.asarray(g.dX))[:, 0, 0]
+    assert M[len(M) // 2] == pytest.approx(1.02, abs=0.005)
+    assert M[0] == pytest.approx(0.5, abs=0.03)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_momentum_conserved_to_roundoff(dim):
+    """Random velocities (bulk + contact with a second body): the pair forces
+    are antisymmetric, so total momentum stays at round-off."""
+    cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
+    dx = 0.01
+    A = builder.lattice_block([0.0] * dim, [0.06] * dim, dx, dim)
+    B = builder.lattice_block([0.061] + [0.0] * (dim - 1), [0.12] + [0.06] * (dim - 1), dx, dim)
+    sim = builder.assemble([builder.Body("a", A, dx, 0, (0.02,) + (0.0,) * (dim - 1)),
+                            builder.Body("b", B, dx, 0)], (cu,), dim=dim)
+    rng = np.random.default_rng(1)
+    v = sim.state.v + jnp.asarray(rng.normal(0, 2e-3, sim.state.v.shape))
+    carry = sim.carry
+    carry = type(carry)(state=type(carry.state)(**{**carry.state.__dict__, "v": v}), clist=carry.clist,
+                        errors=carry.errors, step=carry.step)
+    p0 = np.asarray(jnp.sum(sim.geom.mass[:, None] * v, 0))
+    c, rec = advance(carry, sim.params, sim.geom, sim.static, 20, 10)
+    p = rec[3]
+    scale = float(jnp.sum(sim.geom.mass) * jnp.max(jnp.abs(v)))
+    assert np.max(np.abs(p - p0)) / scale < 1e-13
+    # something did happen: the contact engaged (bodies hit) and the stress is nonzero
+    assert float(jnp.max(jnp.abs(c.state.p))) > 1e-4
+
+
+def test_contact_force_is_repulsive_only():
+    """Pointwise: no force beyond r_c = (ℓ_i + ℓ_j)/2, a push apart below it,
+    equal and opposite on the pair, spring k = K/ℓ per unit area for like
+    particles (K the longitudinal modulus)."""
+    cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
+    dx = 0.01
+    for gap, expect in ((0.002, 0.0), (-0.001, 1.0)):
+        sim = builder.assemble([builder.Body("a", builder.lattice_block([-dx], [dx], dx, 1), dx, 0),
+                                builder.Body("b", builder.lattice_block([dx + gap], [3 * dx + gap], dx, 1), dx, 0)],
+                               (cu,), dim=1)
+        g = sim.geom
+        x = g.X
+        xe = extended_positions(x, g)
+        act = contact.active_pairs(sim.carry.clist, ~g.mask)
+        fs, fd, pe = contact.contact_force(xe, jnp.zeros_like(xe), sim.carry.clist, act, g, sim.params, 1)
+        fs = np.asarray(fs)[:, 0]  # particles: a0, a1 | b0, b1; a1 and b0 face each other
+        assert fs[1] == pytest.approx(-fs[2], abs=1e-18)
+        assert fs[0] == 0.0 and fs[3] == 0.0
+        if expect == 0.0:
+            assert fs[1] == 0.0 and float(pe) == 0.0
+        else:
+            K = float(g.K_c[0])
+            assert fs[1] == pytest.approx(-K / dx * 0.001, rel=1e-12)  # pushes a (left) to -x
+            assert float(pe) == pytest.approx(0.5 * K / dx * 0.001**2, rel=1e-12)
