@@ -85,13 +85,14 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
              q1=1.5, q2=0.06, hourglass=0.0, contact=True, contact_stiffness=1.0,
              contact_q1=1.5, contact_q2=0.06, correction=True, symmetry_planes=(),
              walls=(), velocity_bcs=(), gauges=(), damage="none", damage_params=None,
-             lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5):
+             lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5, output_dt=None):
     """Build a :class:`Simulation`.
 
     ``velocity_bcs``: list of ``(particle_indices, axis, value)`` prescribed
     velocity components (value in cm/µs; 0 fixes the component).
     ``walls``: list of ``(point [d], normal [d])`` rigid planes.
-    ``dt``: override the CFL time step (µs).
+    ``dt``: override the CFL time step (µs).  ``output_dt``: if given, the
+    CFL step is shortened (never lengthened) so that it divides it exactly.
     """
     kern = make_kernel(kernel, dim)
     X = np.concatenate([b.X for b in bodies]).astype(float)
@@ -129,6 +130,8 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     c0 = np.sqrt(Kl / rho_b)
     if dt is None:
         dt = cfl * float(np.min(spacing / c0[body]))
+        if output_dt:
+            dt = output_dt / math.ceil(output_dt / dt - 1e-9)
     K_c = np.concatenate([Kl[body], Kl[body][ghosts.src]])
     rho_c = np.concatenate([rho0, rho0[ghosts.src]])
     c_c = np.sqrt(K_c / rho_c)

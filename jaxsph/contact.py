@@ -46,8 +46,10 @@ def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int):
     n = clist.idx.shape[0]
     j = clist.idx
     xij = x_ext[j] - x_ext[:n, None, :]
-    r = jnp.linalg.norm(xij, axis=-1)
-    rs = jnp.where(r > 0, r, 1.0)
+    r2 = jnp.sum(xij**2, axis=-1)
+    pos = r2 > 0
+    r = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)  # safe gradient at r = 0 (padding)
+    rs = jnp.where(pos, r, 1.0)
     nhat = xij / rs[..., None]
     li = geom.spacing[:n, None]
     lj = geom.spacing[j]

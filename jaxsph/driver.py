@@ -81,7 +81,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     the writer has received everything computed so far.
     """
     dt = sim.dt
-    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    n_steps = int(math.ceil(t_end / dt - 1e-6))
     n_inner = max(1, int(round((output_dt or dt) / dt)))
     n_out = int(math.ceil(n_steps / n_inner))
     per_chunk = max(1, min(n_out, chunk_steps // n_inner))

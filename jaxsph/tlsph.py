@@ -101,8 +101,9 @@ def internal_force(P, L, geom, force_weight):
     ) if geom.ghost_src.shape[0] else B
     V0i = geom.V0[: B.shape[0]]
     coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
-    Bsum = B[:, None] + Be[geom.nbr]  # [N, K, d, d]
-    return jnp.einsum("nk,nkab,nkb->na", coef, Bsum, geom.grad0)
+    cg = coef[..., None] * geom.grad0  # [N, K, d]
+    # P_i L_i Σ_j c g  +  Σ_j P_j L_j c g   (no [N, K, d, d] sum is formed)
+    return jnp.einsum("nab,nb->na", B, jnp.sum(cg, axis=1)) + jnp.einsum("nkab,nkb->na", Be[geom.nbr], cg)
 
 
 def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
@@ -120,8 +121,8 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
         [F, F[geom.ghost_src] * geom.ghost_sign[:, :, None] * geom.ghost_sign[:, None, :]]
     ) if geom.ghost_src.shape[0] else F
     xij = x_ext[geom.nbr] - x[:, None, :]
-    r = jnp.linalg.norm(xij, axis=-1)
-    rs = jnp.where(r > 0, r, 1.0)
+    r2 = jnp.sum(xij**2, axis=-1)
+    rs = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))  # padding bonds have r = 0
     xhat = xij / rs[..., None]
     pred_i = jnp.einsum("nab,nkb->nka", F, geom.dX)
     pred_j = jnp.einsum("nkab,nkb->nka", Fe[geom.nbr], geom.dX)

@@ -78,4 +78,5 @@ def builder_kwargs(res):
         contact_stiffness=res["contact.stiffness"], contact_q1=res["contact.q1"], contact_q2=res["contact.q2"],
         contact_skin=res["contact.skin"], correction=res["sph.correction"],
         lock_transverse=res["sph.lock_transverse"], dtype=dtype, dt=res["run.dt"] or None,
+        output_dt=res["run.output_dt"],
     )

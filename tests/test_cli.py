@@ -1,0 +1,100 @@
+"""Command line, outputs, and bad input: one-line errors, outputs kept."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import h5py
+import pytest
+
+from jaxsph.cli import main
+
+SHORT = ["--set", "run.t_end=0.8", "--set", "run.output_dt=0.02", "--no-progress"]
+
+
+def test_run_writes_all_outputs(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["run", "panov", "--dim", "1", "--out", str(out)] + SHORT) == 0
+    for f in ("config.toml", "result.h5", "gauges.csv", "gauges.png", "energy.csv", "summary.json"):
+        assert (out / f).exists(), f
+    rows = list(csv.reader((out / "gauges.csv").read_text().splitlines()))
+    assert rows[0] == ["time_us", "pmma_3_GPa", "pmma_1_GPa", "target_mid_GPa"]
+    assert len(rows) == 1 + 40
+    s = json.loads((out / "summary.json").read_text())
+    for k in ("impact_time_us", "steps", "dt_us", "n_particles", "n_bonds", "wall_s"):
+        assert k in s
+    for k in ("jaxsph_version", "git_hash", "jax_version", "dtype", "device", "command_line"):
+        assert k in s["provenance"]
+    assert s["impact_time_us"] == pytest.approx(0.02 / 0.0304)
+    assert s["gauges"]["target_mid"]["peak_GPa"] > 0
+    with h5py.File(out / "result.h5") as h:
+        def check(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                assert "units" in obj.attrs, name
+        h.visititems(check)
+    # the config written is exactly what ran and runs again
+    out2 = tmp_path / "r2"
+    assert main(["run", str(out / "config.toml"), "--out", str(out2), "--no-progress"]) == 0
+    assert (out2 / "gauges.csv").read_text() == (out / "gauges.csv").read_text()
+    # non-empty --out is refused without --force
+    assert main(["run", "panov", "--out", str(out)] + SHORT) == 2
+    assert "not empty" in capsys.readouterr().err
+
+
+def test_show_and_problems(capsys):
+    assert main(["problems"]) == 0
+    assert "panov" in capsys.readouterr().out
+    assert main(["show", "panov"]) == 0
+    text = capsys.readouterr().out
+    assert 'velocity = 304.0  # [m/s]' in text and "[materials.ofhc_copper]" in text
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--set", "flyer.velocty=300"], "unknown config key 'flyer.velocty'; did you mean flyer.velocity"),
+    (["--set", "materials.ofhc_copper.rho0=-8.9"], "density must be positive"),
+    (["--set", "gaps.flyer_target=-0.3 mm"], "must not be negative"),
+    (["--set", "flyer.velocity=3 mm"], "has dimension length, expected velocity"),
+    (["--set", "sph.h_factor=0.3"], "has no bonds"),
+])
+def test_bad_input_one_line_error(tmp_path, capsys, args, needle):
+    rc = main(["run", "panov", "--out", str(tmp_path / "x")] + SHORT + args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert needle in err
+    assert err.count("\n") == 0 and "Traceback" not in err
+
+
+def test_overlapping_bodies(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('problem = "panov"\n[gaps]\nflyer_target = "-0.2 mm"\n')
+    # negative gaps are rejected by the schema; overlap is also checked geometrically
+    assert main(["run", str(cfg), "--out", str(tmp_path / "x")] + SHORT) == 2
+    from jaxsph.problems.panov import _check_overlap
+    from jaxsph.builder import Body
+    import numpy as np
+    from jaxsph.config import ConfigError
+    a = Body("a", np.array([[0.0], [0.1]]), 0.1, 0)
+    b = Body("b", np.array([[0.15], [0.25]]), 0.1, 0)
+    with pytest.raises(ConfigError, match="overlap"):
+        _check_overlap([a, b], 0.1)
+
+
+def test_cfl_violation_stops_and_keeps_output(tmp_path, capsys):
+    out = tmp_path / "cfl"
+    rc = main(["run", "panov", "--out", str(out), "--set", "run.dt=0.0095", "--set", "run.t_end=3",
+               "--set", "run.output_dt=0.019", "--set", "run.chunk_steps=20", "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 3
+    assert "CFL violated at particle" in err and "step" in err and "t = " in err
+    assert err.count("\n") == 0
+    rows = list(csv.reader((out / "gauges.csv").read_text().splitlines()))
+    assert len(rows) > 2  # what was computed before the violation is kept
+    assert json.loads((out / "summary.json").read_text())["error"].startswith("CFL violated")
+
+
+def test_console_script_entry_point(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "jaxsph.cli", "run", "panov", "--out", str(tmp_path / "e"),
+                        "--set", "nope=1"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("error: unknown config key")

@@ -1,0 +1,84 @@
+"""Panov in float32, at 1×/2×/4× resolution, in 2-D/3-D unconstrained, and
+a reverse-mode gradient against finite differences."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import arrival, panov_run
+from jaxsph import api
+from jaxsph.integrate import advance
+
+T_WINDOW = 5.0  # µs after the pmma_3 arrival (issue #2)
+
+
+def _window_rms(ref, other, span=T_WINDOW):
+    t, g = ref.time, ref.gauge_GPa("pmma_3")
+    go = np.interp(t, other.time, other.gauge_GPa("pmma_3"))
+    ta = arrival(t, g)
+    w = (t >= ta) & (t <= ta + span)
+    return float(np.sqrt(np.mean((go[w] - g[w]) ** 2)) / g.max())
+
+
+def test_float32_agrees_with_float64(panov1d):
+    """float32 (u-based F keeps it accurate): pmma_3 within 0.5 % RMS of the
+    float64 peak over the comparison window (measured ~1e-5)."""
+    r32 = panov_run(1, run__dtype="float32")
+    assert r32.sim.state.u.dtype == jnp.float32
+    assert _window_rms(panov1d, r32) < 5e-3
+
+
+@pytest.mark.slow
+def test_resolution_convergence(panov1d):
+    """1×, 2×, 4× spacing: the pmma_3 trace converges — the difference to the
+    4× trace shrinks with resolution (measured numbers in README)."""
+    r2 = panov_run(1, sph__spacing=0.025, run__t_end=8.5)
+    r4 = panov_run(1, sph__spacing=0.0125, run__t_end=8.5)
+    d1, d2 = _window_rms(r4, panov1d), _window_rms(r4, r2)
+    print(f"RMS vs 4x: 1x {d1:.4f}, 2x {d2:.4f} (of peak)")
+    assert d2 < d1
+    assert d2 < 0.05
+
+
+@pytest.mark.slow
+def test_2d_unconstrained_matches_1d(panov1d):
+    """2-D extrusion (6 across, mirror symmetry planes, not constrained):
+    pmma_3 within 5 % RMS of the 1-D peak over [arrival, arrival + 5 µs]."""
+    r = panov_run(2, run__t_end=8.5)
+    assert not r.sim.static.lock_transverse
+    assert _window_rms(panov1d, r) < 0.05
+    # transverse momentum stays at round-off (symmetry planes exert only normal forces)
+    assert np.max(np.abs(r.momentum[:, 1])) < 1e-12 * abs(r.momentum[0, 0])
+
+
+@pytest.mark.slow
+def test_3d_unconstrained_matches_1d(panov1d):
+    """3-D extrusion (6 × 6 across): as the 2-D test."""
+    r = panov_run(3, run__t_end=8.5)
+    assert _window_rms(panov1d, r) < 0.05
+
+
+def test_gradient_matches_finite_differences():
+    """d(Σ pmma_3 trace)/d(Cu shear modulus) by reverse mode through the whole
+    lax.scan time loop equals a central finite difference within 1e-4 (rel)."""
+    cfg = api.config_for("panov", dim=1, sph__spacing=0.25, run__t_end=4.0, run__output_dt=0.05)
+    sim = api.build(cfg)
+    n_inner = int(round(0.05 / sim.dt))
+    n_outer = int(round(4.0 / 0.05))
+
+    def loss(G):
+        mats = list(sim.params.materials)
+        mats[0] = eqx.tree_at(lambda m: m.strength.G, mats[0], G)
+        params = eqx.tree_at(lambda p: p.materials, sim.params, tuple(mats))
+        _, rec = advance(sim.carry, params, sim.geom, sim.static, n_outer, n_inner)
+        return jnp.sum(rec[1][:, 0]) * 100.0
+
+    G0 = sim.params.materials[0].strength.G
+    val, grad = jax.value_and_grad(loss)(G0)
+    assert float(val) > 1.0  # the pulse did reach the gauge
+    h = 1e-4 * float(G0)
+    fd = (float(loss(G0 + h)) - float(loss(G0 - h))) / (2 * h)
+    assert float(grad) == pytest.approx(fd, rel=1e-4)
+    assert abs(fd) > 0
