@@ -161,8 +161,10 @@ def step(carry: Carry, params, geom, static) -> Carry:
     v_new = jnp.where(geom.bc_mask, geom.bc_value, v_free)
     if static.lock_transverse and dim > 1:
         v_new = v_new.at[:, 1:].set(0.0)
-    w_bc = 0.5 * jnp.sum(geom.mass[:, None] * (v_new**2 - v_free**2))
     v_mid = 0.5 * (st.v + v_new)
+    # work of the constraint impulse m (v_new - v_free) at the mid-step velocity
+    # (first order in Δt; ½ m (v_new² - v_free²) would add a spurious ½ m (Δt a)²)
+    w_bc = jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid)
     w_diss = -dt * jnp.sum(f_damp * v_mid)
     w_hg = -dt * jnp.sum(f_hg * v_mid)
     u_new = st.u + dt * v_new

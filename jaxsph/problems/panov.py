@@ -134,7 +134,7 @@ def _extra_gauges(res, bodies, layer, dx):
             extra.setdefault(name, {})[field] = v
     names = [b.name for b in bodies]
     for name, spec in extra.items():
-        unknown = set(spec) - {"body", "layer", "position", "field"}
+        unknown = set(spec) - {"body", "layer", "position", "particles", "field"}
         if unknown:
             raise ConfigError(f"gauges.{name}: unknown key(s) {', '.join(sorted(unknown))}")
         body = spec.get("body", "target")
@@ -144,6 +144,12 @@ def _extra_gauges(res, bodies, layer, dx):
         if field not in GAUGE_FIELDS:
             raise ConfigError(f"gauges.{name}.field = {field!r}: expected one of {', '.join(GAUGE_FIELDS)}")
         bi = names.index(body)
+        if "particles" in spec:
+            idx = np.atleast_1d(np.asarray(spec["particles"], int))
+            if idx.size == 0 or idx.min() < 0 or idx.max() >= len(bodies[bi].X):
+                raise ConfigError(f"gauges.{name}.particles: indices must lie in 0..{len(bodies[bi].X) - 1}")
+            out.append(Gauge(name, idx + sum(len(b.X) for b in bodies[:bi]), field))
+            continue
         if "layer" in spec:
             k = spec["layer"]
         elif "position" in spec:
