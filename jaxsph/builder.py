@@ -157,6 +157,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         gidx[k, : len(p_)] = p_
         gw[k, : len(p_)] = w_
 
+    sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
     f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     i32 = lambda a: jnp.asarray(a, jnp.int32)  # noqa: E731
     geom = Geometry(
@@ -164,10 +165,15 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
         nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), dX=f(table.dX), grad0=f(g), w0=f(w0), area0=f(area0),
+        partner_slot=i32(table.partner_slot), nbr_sign=f(sign_e[table.nbr]), dX=f(table.dX), grad0=f(g),
+        w0=f(w0), area0=f(area0), L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(g)),
         bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
+    # reference correction (used as is while no bond can break)
+    from . import tlsph as _tl
+    L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), correction)
+    geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
     if damage_params is None:
         damage_params = DamageParams(spall_strength=f(0.012), d_crit=f(0.007),
                                      steps_to_failure=f(20.0), width=f(0.0))

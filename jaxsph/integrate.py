@@ -112,8 +112,11 @@ def step(carry: Carry, params, geom, static) -> Carry:
 
     broken = _damage.broken(st.D, geom.mask)
     wb = (geom.mask & ~broken).astype(dtype)
-    L = tlsph.correction_matrix(geom, wb, static.correction)
-    gt = tlsph.corrected_gradient(geom, L)
+    if static.damage == "none":  # bonds never change: reference correction
+        L, gt = geom.L0, geom.gt0
+    else:
+        L = tlsph.correction_matrix(geom, wb, static.correction)
+        gt = tlsph.corrected_gradient(geom, L)
 
     # ---- 1. forces at n --------------------------------------------------
     J = jnp.linalg.det(st.F)

@@ -93,17 +93,20 @@ def internal_force(P, L, geom, force_weight):
     """TL-SPH internal force ``f [N, d]`` (see module docstring).
 
     ``P, L [N, d, d]`` real particles; ``force_weight [N, K]`` is
-    ``(1 - D) · intact``.
+    ``(1 - D) · intact`` (equal on both copies of a bond).
+
+    The partner term ``c P_j L_j g_ij`` is not gathered as a ``d × d`` tensor
+    per bond: it equals ``-R t_{j,k'}`` where ``t_{i,k} = c_ik P_i L_i g_ik``
+    is computed locally and ``(j, k')`` is the bond's other copy
+    (``R`` the ghost reflection, identity for real partners) — a gather of
+    ``d`` numbers per bond instead of ``d²``.
     """
     B = jnp.einsum("nab,nbc->nac", P, L)  # P_i L_i
-    Be = jnp.concatenate(
-        [B, B[geom.ghost_src] * geom.ghost_sign[:, :, None] * geom.ghost_sign[:, None, :]]
-    ) if geom.ghost_src.shape[0] else B
     V0i = geom.V0[: B.shape[0]]
     coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
-    cg = coef[..., None] * geom.grad0  # [N, K, d]
-    # P_i L_i Σ_j c g  +  Σ_j P_j L_j c g   (no [N, K, d, d] sum is formed)
-    return jnp.einsum("nab,nb->na", B, jnp.sum(cg, axis=1)) + jnp.einsum("nkab,nkb->na", Be[geom.nbr], cg)
+    t = coef[..., None] * jnp.einsum("nab,nkb->nka", B, geom.grad0)  # [N, K, d]
+    t_partner = t[geom.partner_row, geom.partner_slot] * geom.nbr_sign * geom.mask[..., None]
+    return jnp.sum(t - t_partner, axis=1)
 
 
 def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
