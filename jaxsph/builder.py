@@ -85,13 +85,17 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
              q1=1.5, q2=0.06, hourglass=0.0, contact=True, contact_stiffness=1.0,
              contact_q1=1.5, contact_q2=0.06, correction=True, symmetry_planes=(),
              walls=(), velocity_bcs=(), gauges=(), damage="none", damage_params=None,
-             lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5, output_dt=None):
+             lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5, output_dt=None,
+             damage_initiation="normal", damage_area="normalised", damage_break="none", damage_smooth=False,
+             damage_region=None):
     """Build a :class:`Simulation`.
 
     ``velocity_bcs``: list of ``(particle_indices, axis, value)`` prescribed
     velocity components (value in cm/µs; 0 fixes the component).
     ``walls``: list of ``(point [d], normal [d])`` rigid planes.
-    ``dt``: override the CFL time step (µs).  ``output_dt``: if given, the
+    ``dt``: override the CFL time step (µs).  ``damage_region``: optional
+    ``[N]`` bool (particle order = bodies concatenated); only bonds with both
+    ends inside may be damaged.  ``output_dt``: if given, the
     CFL step is shortened (never lengthened) so that it divides it exactly.
     """
     kern = make_kernel(kernel, dim)
@@ -122,6 +126,14 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     g = np.where(table.mask[..., None], g, 0.0)
     w0 = np.where(table.mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1), jnp.asarray(hij))), 0.0)
     area0 = V0[:n, None] * V0[table.nbr] * np.linalg.norm(g, axis=-1)
+    from .damage import normalised_area
+    rij = np.linalg.norm(table.dX, axis=-1)
+    area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[:n, None]),
+                                           jnp.asarray(se[table.nbr]), dim, kernel))
+    area_norm = np.where(table.mask, area_norm, 1.0)
+    region = np.ones(n, bool) if damage_region is None else np.asarray(damage_region, bool)
+    region_e = np.concatenate([region, region[ghosts.src]])
+    bond_region = (region[:, None] & region_e[table.nbr] & table.mask).astype(float)
 
     # moduli at the reference state: time step and contact springs
     Kb = np.array([float(materials[b.material].eos.reference_bulk_modulus()) for b in bodies])
@@ -166,7 +178,8 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
         nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
         partner_slot=i32(table.partner_slot), nbr_sign=f(sign_e[table.nbr]), dX=f(table.dX), grad0=f(g),
-        w0=f(w0), area0=f(area0), L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(g)),
+        w0=f(w0), area0=f(area0), area_norm=f(area_norm), damage_region=f(bond_region),
+        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(g)),
         bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
@@ -176,7 +189,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
     if damage_params is None:
         damage_params = DamageParams(spall_strength=f(0.012), d_crit=f(0.007),
-                                     steps_to_failure=f(20.0), width=f(0.0))
+                                     steps_to_failure=f(20.0), width=f(1e-4), area=f(1.0), theta=f(np.pi))
     cast = lambda tree: jax.tree_util.tree_map(  # noqa: E731
         lambda a: jnp.asarray(a, dtype) if isinstance(a, (jax.Array, np.ndarray, float)) and jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, tree)
     params = Params(
@@ -195,6 +208,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         p=jnp.zeros(n, dtype), q=jnp.zeros(n, dtype), E=jnp.zeros(n, dtype),
         eps_p=jnp.zeros(n, dtype), F=jnp.broadcast_to(jnp.eye(dim, dtype=dtype), (n, dim, dim)),
         d=jnp.zeros((n, dim, dim), dtype), D=jnp.zeros((n, K), dtype), flag=jnp.zeros((n, K), dtype),
+        S=jnp.zeros((n, K), dtype),
         ledger=Ledger(z, z, z),
     )
     ne = n + ghosts.n
@@ -204,7 +218,8 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=correction,
         contact=contact, contact_capacity=8, cell_capacity=cell_cap, contact_skin=contact_skin,
         hash_size=1 << max(4, int(math.ceil(math.log2(2 * ne)))), hourglass=bool(hourglass > 0),
-        damage=damage, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
+        damage=damage, initiation=damage_initiation, area=damage_area, break_criterion=damage_break,
+        smooth=damage_smooth, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
     )
     # measure the contact-list occupancy at t = 0 and allocate with margin
     probe = initial_contact_list(state, geom, static, capacity=max(64, 4 * K))

@@ -56,8 +56,8 @@ def _config(target, dim, sets, damage=None):
         cfg = api.config_for(target)
     if dim is not None:
         cfg = api.set_config(cfg, "run.dim", dim)
-    if damage is not None and damage != "none":
-        raise C.ConfigError(f"--damage {damage!r}: only 'none' is available in this version")
+    if damage is not None:
+        cfg = api.set_config(cfg, "damage.model", damage)
     for item in sets:
         path, v = C.parse_set(item)
         cfg = api.set_config(cfg, path, v)

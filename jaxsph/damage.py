@@ -1,14 +1,54 @@
 """Inter-particle bond damage (SPEC §5, thesis §7–8).
 
-This module holds the damage state helpers used by the core.  With
-``Static.damage == "none"`` damage stays zero and every bond is intact.
+State per bond copy: ``D [N, K]`` damage in [0, 1], ``flag [N, K]``
+initiation flag (history, never reset), ``S [N, K]`` accumulated void-opening
+length (accumulated forms).  Both copies of a bond always carry the same
+values (``max`` over the pair at the end of every update).  ``(1 - D)``
+scales the bond's force; a bond with ``D >= 1`` leaves every sum.
+
+The update runs *before* the constitutive update, from the previous step's
+fields (thesis Table 7.4-1): the bond traction from ``σⁿ`` without artificial
+viscosity, the volume change from ``d^{n-1/2}``.
+
+Initiation (``static.initiation``):
+
+- ``"normal"`` (default): ``T_i = n·σ_i·n``, the direct stress along the bond;
+- ``"thesis"``: the thesis' shortcut ``T_i = |σ_i n| sign((σ_i n)·n)``
+  (includes shear).
+
+``T_ij = (T_i + T_j)/2``; flagged when ``T_ij > Σ``.
+
+Growth laws (``static.damage``), for flagged bonds:
+
+- ``"linear"``: ``D += 1/N_f`` per step;
+- ``"cochran-banner-thesis"``: ``dV = Δt/2 (V_i tr d_i + V_j tr d_j)``,
+  ``D_CB = dV/|A_ij|``, ``ΔD = (max(D_CB, 0)/D_crit)^{2/3}`` per step;
+- ``"cochran-banner-total"``: ``D ← (D + max(D_CB, 0)/D_crit)^{2/3}``
+  (thesis §8.4.1.3), never decreasing;
+- ``"mod-a"``: as the thesis form with ``dV = ½(V_i+V_j) max(0, Δl/l)``;
+- ``"mod-b"``: ``ΔD = (max(0, Δl)/D_crit)^{2/3}`` (no area);
+- ``"cochran-banner"``: the accumulated, time-step-invariant form
+  ``S += max(D_CB, 0)``, ``D = min((S/D_crit)^{2/3}, 1)``.
+
+The area ``|A_ij|`` is the Swegle interaction area ``V0_i V0_j |∇₀W_ij|``
+(``area = "interaction"``, the thesis' choice), a constant
+(``area = "constant"``), or the dimension-consistent area
+(``area = "normalised"``, see :func:`normalised_area`).
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
-__all__ = ["broken", "update", "particle_damage"]
+from . import tlsph
+
+__all__ = ["LAWS", "INITIATIONS", "AREAS", "broken", "update", "particle_damage", "normalised_area",
+           "bond_traction"]
+
+LAWS = ("none", "linear", "cochran-banner", "cochran-banner-thesis", "cochran-banner-total", "mod-a", "mod-b")
+INITIATIONS = ("normal", "thesis")
+AREAS = ("normalised", "interaction", "constant")
 
 
 def broken(D, mask):
@@ -22,8 +62,136 @@ def particle_damage(D, mask):
     return jnp.sum(broken(D, mask), axis=1) / nb
 
 
+def normalised_area(r, h, spacing_i, spacing_j, dim, kernel):
+    """Dimension-consistent normalising area of a bond (cm²).
+
+    The thesis' ``|A_ij| = V0_i V0_j |∇₀W_ij|`` carries the kernel's
+    dimension-dependent normalisation: per unit of a particle's cross-section
+    ``ℓ^{d-1}`` it is ``b_d (ℓ/h)^{d+1} |f'(q)|``, so the same bond in the same
+    uniaxial-strain field gets a 3.5× smaller area (a larger ``D_CB``) in 3-D
+    than in 1-D at ``h = 1.3 ℓ`` — the dimension dependence the thesis found.
+    This area is the 1-D interaction area of a bond of the same length,
+    ``ℓ_i ℓ_j |W'_1D(r, h)|``, times the cross-section ``(ℓ_i ℓ_j)^{(d-1)/2}``:
+    identical to the thesis' in 1-D, and in 2-D/3-D it gives a bond the
+    ``D_CB`` that the same bond has in 1-D.
+    """
+    from .kernels import make_kernel
+
+    k1 = make_kernel(kernel, 1)
+    a1 = spacing_i * spacing_j * jnp.abs(k1.dw_dr(r, h))
+    return a1 * (spacing_i * spacing_j) ** (0.5 * (dim - 1))
+
+
+def _pow23(x, width):
+    """``x^{2/3}`` for ``x >= 0``; with ``width > 0`` a smooth version with a
+    finite slope at 0 (differentiable mode)."""
+    if width is None:
+        safe = jnp.where(x > 0, x, 1.0)
+        return jnp.where(x > 0, safe ** (2.0 / 3.0), 0.0)
+    return (x + width**1.5) ** (2.0 / 3.0) - width
+
+
+def bond_traction(sigma, sigma_e, nvec, nbr, mode: str):
+    """``T_ij = (T_i + T_j)/2`` ``[N, K]`` from Cauchy stresses without ``q``."""
+    sn_i = jnp.einsum("nab,nkb->nka", sigma, nvec)
+    sn_j = jnp.einsum("nkab,nkb->nka", sigma_e[nbr], -nvec)
+    if mode == "normal":
+        Ti = jnp.sum(sn_i * nvec, -1)
+        Tj = jnp.sum(sn_j * -nvec, -1)
+    else:  # the thesis' shortcut |σ n| sign((σ n)·n); sign(0) = 0
+        def t(sn, nn):
+            mag = jnp.sqrt(jnp.maximum(jnp.sum(sn * sn, -1), 1e-300))
+            return mag * jnp.sign(jnp.sum(sn * nn, -1))
+        Ti, Tj = t(sn_i, nvec), t(sn_j, -nvec)
+    return 0.5 * (Ti + Tj)
+
+
 def update(state, geom, params, static, x_ext, x):
-    """Return ``(D, flag)`` for the next step (identity when damage is off)."""
+    """Return ``(D, flag, S)`` for the next step (unchanged when damage is off)."""
+    st = state
     if static.damage == "none":
-        return state.D, state.flag
-    raise NotImplementedError(f"damage model {static.damage!r}")
+        return st.D, st.flag, st.S
+    dp = params.damage
+    dt = params.dt
+    mask = geom.mask
+    fm = mask.astype(st.D.dtype)
+    xij = x_ext[geom.nbr] - x[:, None, :]
+    l2 = jnp.sum(xij**2, -1)
+    l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
+    nvec = xij / l[..., None]
+
+    sigma = st.cauchy(with_q=False)
+    T = bond_traction(sigma, tlsph.extend_tensor(sigma, geom), nvec, geom.nbr, static.initiation)
+    if static.smooth:
+        newflag = jax.nn.sigmoid((T - dp.spall_strength) / dp.width)
+    else:
+        newflag = (T > dp.spall_strength).astype(st.D.dtype)
+    flag = jnp.maximum(st.flag, newflag * fm * geom.damage_region)
+
+    J = jnp.linalg.det(st.F)
+    V = geom.V0[: static.n] * J
+    Ve = tlsph.extend_scalar(V, geom)
+    trd = jnp.trace(st.d, axis1=-2, axis2=-1)
+    trde = tlsph.extend_scalar(trd, geom)
+    if static.area == "interaction":
+        A = geom.area0
+    elif static.area == "constant":
+        A = jnp.broadcast_to(dp.area, st.D.shape)
+    else:
+        A = geom.area_norm
+    A = jnp.where(mask, A, 1.0)
+    width = dp.width if static.smooth else None
+
+    if static.damage in ("mod-a", "mod-b"):
+        vij = tlsph.extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
+        xprev = xij - dt * vij
+        lprev = jnp.sqrt(jnp.maximum(jnp.sum(xprev**2, -1), 1e-300))
+        dl = jnp.maximum(l - lprev, 0.0)
+    if static.damage in ("cochran-banner", "cochran-banner-thesis", "cochran-banner-total"):
+        dV = 0.5 * dt * (V[:, None] * trd[:, None] + Ve[geom.nbr] * trde[geom.nbr])
+        dcb = jnp.maximum(dV / A, 0.0)
+    S = st.S
+    D = st.D
+    if static.damage == "linear":
+        D = D + flag * (1.0 / dp.steps_to_failure)
+    elif static.damage == "cochran-banner-thesis":
+        D = D + flag * _pow23(dcb / dp.d_crit, width)
+    elif static.damage == "cochran-banner-total":
+        D = jnp.where(flag > 0, jnp.maximum(D, _pow23(D + dcb / dp.d_crit, width)), D)
+    elif static.damage == "mod-a":
+        dV = 0.5 * (V[:, None] + Ve[geom.nbr]) * dl / lprev
+        D = D + flag * _pow23(jnp.maximum(dV / A, 0.0) / dp.d_crit, width)
+    elif static.damage == "mod-b":
+        D = D + flag * _pow23(dl / dp.d_crit, width)
+    elif static.damage == "cochran-banner":
+        S = S + flag * dcb
+        D = jnp.maximum(D, _pow23(S / dp.d_crit, width))
+    else:  # pragma: no cover - validated at the boundary
+        raise ValueError(f"unknown damage law {static.damage!r}")
+    D = jnp.clip(D, 0.0, 1.0) * fm
+
+    D = _break_criteria(D, geom, static, nvec, params)
+    # both copies of a bond end the step equal (max over the pair)
+    pair = lambda a: jnp.maximum(a, a[geom.partner_row, geom.partner_slot]) * fm  # noqa: E731
+    return pair(D), pair(flag), pair(S)
+
+
+def _break_criteria(D, geom, static, nvec, params):
+    """Per-particle bond-break criteria (applied before the pair max)."""
+    crit = static.break_criterion
+    if crit == "none":
+        return D
+    if crit == "maximum":
+        # every bond on one side (sign of n·x̂) takes that side's maximum damage
+        side = jnp.sum(nvec * jnp.eye(nvec.shape[-1], dtype=D.dtype)[0], -1) > 0
+        mx_pos = jnp.max(jnp.where(side & geom.mask, D, 0.0), axis=1, keepdims=True)
+        mx_neg = jnp.max(jnp.where(~side & geom.mask, D, 0.0), axis=1, keepdims=True)
+        return jnp.where(geom.mask, jnp.where(side, mx_pos, mx_neg), 0.0)
+    if crit == "angular":
+        # a broken bond breaks every bond of the particle within the cone θ_D/2 of it
+        b = (D >= 1.0) & geom.mask
+        cosang = jnp.einsum("nka,nja->nkj", nvec, nvec)
+        near = cosang >= jnp.cos(0.5 * params.damage.theta)
+        hit = jnp.any(near & b[:, None, :], axis=-1)
+        return jnp.where(hit & geom.mask, 1.0, D)
+    raise ValueError(f"unknown bond-break criterion {crit!r}")

@@ -175,7 +175,9 @@ def step(carry: Carry, params, geom, static) -> Carry:
     # ---- 4. kinematics ----------------------------------------------------
     ue = tlsph.extend_vector(u_new, geom)
     vne = tlsph.extend_vector(v_new, geom)
-    F_new = eye + tlsph.gradient_sum(ue, u_new, gt, geom, wb)
+    # a particle that has lost every bond keeps its last F (SPEC §2)
+    lost = jnp.sum(wb, axis=1) == 0
+    F_new = jnp.where(lost[:, None, None], st.F, eye + tlsph.gradient_sum(ue, u_new, gt, geom, wb))
     Fdot = tlsph.gradient_sum(vne, v_new, gt, geom, wb)
     F_mid = 0.5 * (st.F + F_new)
     lgrad = jnp.einsum("nab,nbc->nac", Fdot, jnp.linalg.inv(F_mid))
@@ -185,7 +187,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
     J_mid = 0.5 * (J + J_new)
 
     # ---- 5. damage (previous step's fields) -------------------------------
-    D_new, flag_new = _damage.update(st, geom, params, static, xe, x)
+    D_new, flag_new, S_new = _damage.update(st, geom, params, static, xe, x)
 
     # ---- 6. constitutive ----------------------------------------------------
     s_rot = st.s + dt * (jnp.einsum("nab,nbc->nac", wr, st.s) - jnp.einsum("nab,nbc->nac", st.s, wr))
@@ -210,10 +212,8 @@ def step(carry: Carry, params, geom, static) -> Carry:
         static, const, s_trial, st.eps_p, J, J_new, J_mid, st.E, st.p, q_new, dr, st.s, dJ)
 
     # particles that lost every bond: no strength, no tension (SPEC §2)
-    lost = jnp.sum(wb, axis=1) == 0
     s_new = jnp.where(lost[:, None, None], 0.0, s_new)
     p_new = jnp.where(lost, jnp.maximum(p_new, 0.0), p_new)
-    F_new = jnp.where(lost[:, None, None], st.F, F_new)
 
     led = st.ledger
     ledger = type(led)(
@@ -223,7 +223,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
     )
     new = type(st)(
         t=st.t + dt, u=u_new, v=v_new, s=s_new, p=p_new, q=q_new, E=E_new, eps_p=ep_new,
-        F=F_new, d=dr, D=D_new, flag=flag_new, ledger=ledger,
+        F=F_new, d=dr, D=D_new, flag=flag_new, S=S_new, ledger=ledger,
     )
 
     # ---- checks -----------------------------------------------------------

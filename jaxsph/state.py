@@ -43,7 +43,9 @@ class DamageParams(eqx.Module):
     spall_strength: jax.Array  # Σ, Mbar
     d_crit: jax.Array  # cm
     steps_to_failure: jax.Array  # linear law
-    width: jax.Array  # smoothing width of the differentiable mode (0 = hard)
+    width: jax.Array  # smoothing width of the differentiable mode (used when Static.smooth)
+    area: jax.Array  # cm², the constant normalising area (damage.area = "constant")
+    theta: jax.Array  # rad, full cone angle of the angular bond-break criterion
 
 
 class Params(eqx.Module):
@@ -87,6 +89,8 @@ class Geometry(eqx.Module):
     grad0: jax.Array  # [N, K, d] 1/cm^(d+1), ∇_{X_i} W(X_i - X_j, h_ij)
     w0: jax.Array  # [N, K] 1/cm^d, W(|X_ij|, h_ij)
     area0: jax.Array  # [N, K] |A_ij| = V0_i V0_j |∇₀W_ij| (Swegle interaction area)
+    area_norm: jax.Array  # [N, K] dimension-consistent normalising area (damage.normalised_area)
+    damage_region: jax.Array  # [N, K] 1 where the bond may be damaged (both ends in the region)
     L0: jax.Array  # [N, d, d] correction matrix of the intact reference bonds
     gt0: jax.Array  # [N, K, d] corrected reference gradients L0 g
     # --- boundary conditions ---
@@ -114,6 +118,10 @@ class Static(eqx.Module):
     hash_size: int = eqx.field(static=True, default=1024)
     hourglass: bool = eqx.field(static=True, default=False)
     damage: str = eqx.field(static=True, default="none")
+    initiation: str = eqx.field(static=True, default="normal")
+    area: str = eqx.field(static=True, default="normalised")
+    break_criterion: str = eqx.field(static=True, default="none")
+    smooth: bool = eqx.field(static=True, default=False)
     gauge_fields: tuple = eqx.field(static=True, default=())
     lock_transverse: bool = eqx.field(static=True, default=False)
 
@@ -145,6 +153,7 @@ class State(eqx.Module):
     d: jax.Array  # [N, d, d] rate of deformation at the last half step
     D: jax.Array  # [N, K] bond damage
     flag: jax.Array  # [N, K] damage initiation flag
+    S: jax.Array  # [N, K] accumulated Cochran–Banner opening length (cm)
     ledger: Ledger
 
     @property

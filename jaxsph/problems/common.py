@@ -41,6 +41,44 @@ CONTACT_SCHEMA = {
 }
 
 
+from ..damage import AREAS, INITIATIONS, LAWS  # noqa: E402
+
+BREAKS = ("none", "maximum", "angular")
+
+DAMAGE_SCHEMA = {
+    "damage.model": Key("none", doc="bond damage growth law (--damage)", choices=LAWS, kind=str),
+    "damage.spall_strength": Key(1.2, "GPa", "stress", "spall strength Σ: a bond is flagged when its traction exceeds it",
+                                 positive=True),
+    "damage.d_crit": Key(0.007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner)", positive=True),
+    "damage.steps_to_failure": Key(20.0, "", "dimensionless", "linear law: steps from flag to failure", positive=True),
+    "damage.initiation": Key("normal", doc="bond traction: n·σ·n (normal) or |σn| sign(σn·n) (thesis)",
+                             choices=INITIATIONS, kind=str),
+    "damage.area": Key("normalised", doc="normalising area of D_CB = dV/A: dimension-consistent (normalised), "
+                       "Swegle |A_ij| (interaction, thesis) or damage.constant_area", choices=AREAS, kind=str),
+    "damage.constant_area": Key(1.0, "cm^2", "area", "area for damage.area = constant", positive=True),
+    "damage.break": Key("none", doc="bond-break criterion", choices=BREAKS, kind=str),
+    "damage.theta": Key(180.0, "", "dimensionless", "angular criterion: full cone angle θ_D (degrees)", positive=True),
+    "damage.region": Key("target", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str),
+}
+
+
+def damage_kwargs(res, dtype):
+    import math
+
+    import jax.numpy as jnp
+
+    from ..state import DamageParams
+
+    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    params = DamageParams(
+        spall_strength=f(res["damage.spall_strength"]), d_crit=f(res["damage.d_crit"]),
+        steps_to_failure=f(res["damage.steps_to_failure"]), width=f(1e-4),
+        area=f(res["damage.constant_area"]), theta=f(math.radians(res["damage.theta"] / 1.0)),
+    )
+    return dict(damage=res["damage.model"], damage_params=params, damage_initiation=res["damage.initiation"],
+                damage_area=res["damage.area"], damage_break=res["damage.break"])
+
+
 def material_schema(names):
     out = {}
     for name in names:
@@ -72,7 +110,8 @@ def materials_from(res, names, dtype):
 
 def builder_kwargs(res):
     dtype = jnp.float64 if res["run.dtype"] == "float64" else jnp.float32
-    return dict(
+    extra = damage_kwargs(res, dtype) if "damage.model" in res else {}
+    return dict(**extra,
         dim=res["run.dim"], kernel=res["sph.kernel"], h_factor=res["sph.h_factor"], cfl=res["run.cfl"],
         q1=res["sph.q1"], q2=res["sph.q2"], hourglass=res["sph.hourglass"], contact=res["contact.enabled"],
         contact_stiffness=res["contact.stiffness"], contact_q1=res["contact.q1"], contact_q2=res["contact.q2"],

@@ -27,7 +27,8 @@ from ..bonds import SymmetryPlane
 from ..builder import Body, Gauge, assemble, lattice_block
 from ..config import ConfigError, Key
 from ..integrate import GAUGE_FIELDS
-from .common import CONTACT_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema, materials_from
+from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema,
+                     materials_from)
 
 DESCRIPTION = "Panov (2006) Cu plate impact: 5 mm flyer at 304 m/s, 10 mm target, 12 mm PMMA window"
 
@@ -37,6 +38,7 @@ SCHEMA = {
     **RUN_SCHEMA,
     **SPH_SCHEMA,
     **CONTACT_SCHEMA,
+    **DAMAGE_SCHEMA,
     "flyer.thickness": Key(5.0, "mm", "length", "flyer thickness", positive=True),
     "flyer.velocity": Key(304.0, "m/s", "velocity", "flyer impact velocity (+x)"),
     "flyer.material": Key("ofhc_copper", doc="flyer material", choices=MATERIAL_NAMES, kind=str),
@@ -110,7 +112,14 @@ def build(res):
     planes = []
     for a in range(1, dim):
         planes += [SymmetryPlane(a, 0.0), SymmetryPlane(a, width)]
-    sim = assemble(bodies, mats, symmetry_planes=planes, gauges=gauges, **builder_kwargs(res))
+    names_b = [b.name for b in bodies]
+    reg = res["damage.region"].replace(" ", "")
+    chosen = names_b if reg == "all" else reg.split(",")
+    for c in chosen:
+        if c not in names_b:
+            raise ConfigError(f"damage.region = {res['damage.region']!r}: {c!r} is not one of {', '.join(names_b)} or 'all'")
+    region = np.concatenate([np.full(len(b.X), b.name in chosen) for b in bodies])
+    sim = assemble(bodies, mats, symmetry_planes=planes, gauges=gauges, damage_region=region, **builder_kwargs(res))
     sim.meta["impact_time_us"] = impact_time_us(res)
     return sim
 

@@ -1,0 +1,64 @@
+"""Fragments: connected components of particles over intact bonds (SPEC §5).
+
+Run on the host after (or between) jitted chunks: the bond graph is small
+(``N × K``) and scipy's connected components is exact and fast.  Bonds to
+ghost particles connect a particle to the *source* of the ghost (a mirror
+image of the same material), so symmetry planes do not cut fragments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["Fragments", "find_fragments", "mott_curve"]
+
+
+@dataclasses.dataclass
+class Fragments:
+    """``labels [N]`` fragment id per particle; per fragment (sorted by mass,
+    descending): ``mass`` (g, per unit area/length in 1-D/2-D), ``count``,
+    ``velocity [F, d]`` centre-of-mass velocity (cm/µs)."""
+
+    labels: np.ndarray
+    mass: np.ndarray
+    count: np.ndarray
+    velocity: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.mass)
+
+
+def find_fragments(nbr, mask, D, ghost_src, mass, v, n_real=None) -> Fragments:
+    """Connected components over bonds with ``D < 1``.
+
+    ``nbr, mask, D [N, K]``; ``ghost_src [G]``; ``mass [N]``; ``v [N, d]``.
+    """
+    nbr = np.asarray(nbr)
+    n = nbr.shape[0] if n_real is None else n_real
+    intact = np.asarray(mask) & (np.asarray(D) < 1.0)
+    src = np.concatenate([np.arange(n), np.asarray(ghost_src, int)])
+    i, k = np.nonzero(intact)
+    j = src[nbr[i, k]]
+    g = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    nc, labels = connected_components(g, directed=False)
+    mass = np.asarray(mass, float)
+    m = np.bincount(labels, weights=mass, minlength=nc)
+    cnt = np.bincount(labels, minlength=nc)
+    v = np.asarray(v, float)
+    mv = np.stack([np.bincount(labels, weights=mass * v[:, a], minlength=nc) for a in range(v.shape[1])], axis=1)
+    order = np.argsort(-m, kind="stable")
+    relabel = np.empty(nc, int)
+    relabel[order] = np.arange(nc)
+    return Fragments(labels=relabel[labels], mass=m[order], count=cnt[order], velocity=(mv / m[:, None])[order])
+
+
+def mott_curve(masses):
+    """Cumulative number of fragments with mass ≥ m: returns ``(m, N(≥m))``
+    sorted by descending mass (the Mott plot)."""
+    m = np.sort(np.asarray(masses, float))[::-1]
+    return m, np.arange(1, len(m) + 1)
