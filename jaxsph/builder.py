@@ -213,11 +213,13 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     )
     ne = n + ghosts.n
     r_search = (1.0 + contact_skin) * se.max()
-    cell_cap = int(math.ceil((r_search / se.min() * 1.5) ** dim)) + 4
+    # particles per cell of size r_search (at most ceil(r/ℓ)^d on the lattice),
+    # twice for compression and a hash collision; the driver doubles it on overflow
+    cell_cap = 2 * int(math.ceil(r_search / se.min())) ** dim + 8
     static = Static(
         dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=correction,
         contact=contact, contact_capacity=8, cell_capacity=cell_cap, contact_skin=contact_skin,
-        hash_size=1 << max(4, int(math.ceil(math.log2(2 * ne)))), hourglass=bool(hourglass > 0),
+        hash_size=1 << max(4, int(math.ceil(math.log2(8 * ne)))), hourglass=bool(hourglass > 0),
         damage=damage, initiation=damage_initiation, area=damage_area, break_criterion=damage_break,
         smooth=damage_smooth, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
     )

@@ -62,11 +62,14 @@ class Result:
         return self.gauges[name] * 100.0
 
 
-def _reallocate(sim, carry, new_cap):
-    static = dataclasses.replace(sim.static, contact_capacity=new_cap,
-                                 cell_capacity=sim.static.cell_capacity * 2
-                                 if bool(carry.clist.overflow) and int(carry.clist.max_count) <= sim.static.contact_capacity
-                                 else sim.static.cell_capacity)
+def _reallocate(sim, carry, overflowed):
+    """Grow the list that overflowed: the partner capacity if more partners
+    were seen than fit, else the hash-bucket (cell) capacity."""
+    need = int(overflowed.max_count)
+    if need > sim.static.contact_capacity:
+        static = dataclasses.replace(sim.static, contact_capacity=need + max(4, need // 2))
+    else:
+        static = dataclasses.replace(sim.static, cell_capacity=2 * sim.static.cell_capacity)
     clist = initial_contact_list(carry.state, sim.geom, static)
     return static, type(carry)(state=carry.state, clist=clist, errors=carry.errors, step=carry.step)
 
@@ -119,9 +122,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
                     f"contact list overflow at t = {float(carry.state.t):.4g} us "
                     f"(capacity {sim.static.contact_capacity}, needed {int(new.clist.max_count)}); "
                     "capacities are frozen in this mode")
-            need = int(new.clist.max_count)
-            cap = max(need + max(4, need // 2), sim.static.contact_capacity)
-            static, carry = _reallocate(sim, carry, cap)
+            static, carry = _reallocate(sim, carry, new.clist)
             sim = dataclasses.replace(sim, static=static)
             reallocs += 1
             if reallocs > 20:

@@ -47,9 +47,17 @@ class ContactList(eqx.Module):
 
 def _hash(cells, table_size):
     d = cells.shape[-1]
+    # polynomial combination, then the murmur3 finaliser.  (An XOR of
+    # products is symmetric under sign flips: cells (a, b, -c) and (-a, b, c)
+    # collide, which mirror ghosts hit systematically.)
     h = jnp.zeros(cells.shape[:-1], jnp.uint32)
     for a in range(d):
-        h = h ^ (cells[..., a].astype(jnp.uint32) * jnp.uint32(_PRIMES[a]))
+        h = (h + cells[..., a].astype(jnp.uint32)) * jnp.uint32(_PRIMES[a])
+    h = h ^ (h >> 16)
+    h = h * jnp.uint32(0x85EBCA6B)
+    h = h ^ (h >> 13)
+    h = h * jnp.uint32(0xC2B2AE35)
+    h = h ^ (h >> 16)
     return (h % jnp.uint32(table_size)).astype(jnp.int32)
 
 
@@ -84,11 +92,13 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
     r = jnp.linalg.norm(x_ext[cand] - x_ext[:n_real, None, :], axis=-1)
     ok = ok & (cand != i[:, None]) & (r < r_search)
     count = ok.sum(axis=1)
-    # compact: valid entries first (stable), keep `capacity`
-    keyv = jnp.where(ok, 0, 1)
-    sel = jnp.argsort(keyv, axis=1, stable=True)[:, :capacity]
-    idx = jnp.take_along_axis(cand, sel, axis=1)
-    valid = jnp.take_along_axis(ok, sel, axis=1)
+    # compact valid entries to the front by a prefix sum and a scatter (O(M);
+    # a sort of the M = 3^d × cell_capacity candidates dominated rebuilds)
+    pos = jnp.cumsum(ok, axis=1) - 1
+    col = jnp.where(ok & (pos < capacity), pos, capacity)  # column `capacity` is a dump
+    rows = jnp.broadcast_to(i[:, None], col.shape)
+    idx = jnp.broadcast_to(i[:, None], (n_real, capacity + 1)).at[rows, col].set(cand)[:, :capacity]
+    valid = jnp.zeros((n_real, capacity + 1), bool).at[rows, col].set(ok)[:, :capacity]
     idx = jnp.where(valid, idx, i[:, None])
     # bond slot joining (i, idx) or -1
     eq = (idx[:, :, None] == nbr[:, None, :]) & mask[:, None, :]
