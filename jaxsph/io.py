@@ -159,7 +159,8 @@ class RunWriter:
         self.n_snap += 1
 
     def close(self, res, error=None, extra=None):
-        self.snapshot(res.sim.carry) if self.n_written else None
+        if self.n_written:
+            self.snapshot(res.sim.carry)
         self.h5.attrs["error"] = error or ""
         self.h5.close()
         self.gcsv.close()

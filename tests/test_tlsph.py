@@ -35,9 +35,7 @@ def test_patch_linear_field_exact_everywhere(dim, planes):
     wb = g.mask.astype(u.dtype)
     L = tlsph.correction_matrix(g, wb)
     gt = tlsph.corrected_gradient(g, L)
-    ue = tlsph.extend_vector(u, g)
-    if planes:  # ghost displacement: reflected field about the planes through 0
-        pass
+    ue = tlsph.extend_vector(u, g)  # ghosts: the reflected field about the planes through 0
     grad = tlsph.gradient_sum(ue, u, gt, g, wb)
     np.testing.assert_allclose(np.asarray(grad), np.broadcast_to(A, grad.shape), atol=1e-13)
 

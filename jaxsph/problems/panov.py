@@ -15,7 +15,8 @@ compression positive, averaged over the particles of the layer): ``pmma_3``
 (3rd particle layer into the PMMA — the measured one), ``pmma_1``,
 ``target_mid`` (mean of the target's two middle layers).  Extra gauges: a
 ``[gauges.NAME]`` table with ``body`` and ``layer`` (0-based from the body's
-impact-side face) or ``position`` (x in mm, nearest layer), and ``field``
+impact-side face), ``position`` (x in mm, nearest layer) or ``particles``
+(indices within the body), and ``field``
 (see ``jaxsph.integrate.GAUGE_FIELDS``).
 """
 
