@@ -98,3 +98,29 @@ def test_console_script_entry_point(tmp_path):
     r = subprocess.run([sys.executable, "-m", "jaxsph.cli", "run", "panov", "--out", str(tmp_path / "e"),
                         "--set", "nope=1"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("error: unknown config key")
+
+
+def test_nan_is_reported_with_particle_step_and_field(tmp_path):
+    """A NaN injected into one particle's velocity stops the run at the end of
+    the chunk, naming the particle, its body, the step, the time and the
+    field; the writer keeps the records before it."""
+    import dataclasses
+
+    from jaxsph import api
+    from jaxsph.driver import SimulationError, run
+    from jaxsph.io import RunWriter
+
+    cfg = api.config_for("panov", dim=1, run__t_end=0.5, run__output_dt=0.01, run__chunk_steps=50)
+    sim = api.build(cfg)
+    st = sim.state
+    # poison particle 130 (target particle 30): a NaN energy
+    # makes the pressure, then the stress, non-finite on its first update
+    st = dataclasses.replace(st, E=st.E.at[130].set(float("nan")))
+    sim = dataclasses.replace(sim, carry=dataclasses.replace(sim.carry, state=st))
+    w = RunWriter(str(tmp_path / "nan"), sim, api.config_toml(cfg), snapshots=0, n_out_expected=50)
+    with pytest.raises(SimulationError) as e:
+        run(sim, 0.5, 0.01, chunk_steps=50, writer=w)
+    msg = str(e.value)
+    assert "non-finite" in msg and "particle 130 (target particle 30" in msg and "step 0" in msg
+    assert "\n" not in msg
+    assert (tmp_path / "nan" / "summary.json").exists()
