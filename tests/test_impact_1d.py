@@ -96,7 +96,7 @@ def test_panov_pmma3_impedance_matching(panov1d):
 def test_panov_conservation(panov1d):
     """No boundary forces: momentum is conserved to round-off; the energy
     balance (kinetic + internal + contact) stays within 0.5 % of the impact
-    energy (measured 0.30 % max over 10 µs, dominated by the first contact
+    energy (measured 0.23 % max over 10 µs, dominated by the first contact
     steps: leapfrog error of the stiff contact spring at engagement)."""
     m = panov1d.momentum[:, 0]
     assert np.max(np.abs(m - m[0])) / abs(m[0]) < 1e-12
