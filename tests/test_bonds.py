@@ -74,3 +74,25 @@ def test_contact_list_equals_brute_force(dim):
     small = neighbours.build_contact_list(jnp.asarray(x), n, jnp.asarray(nbr), jnp.asarray(mask), r,
                                           capacity=2, cell_capacity=32, table_size=1024)
     assert bool(small.overflow)  # never silently drops pairs
+
+
+def test_driver_regrows_overflowing_contact_list_and_reruns():
+    """Start the Panov run with a contact list far too small: the driver sees
+    the overflow flag after the chunk, re-allocates, re-runs the chunk, and
+    the trace equals the run that never overflowed (no pair dropped)."""
+    import dataclasses
+
+    from jaxsph import api
+    from jaxsph.driver import run
+    from jaxsph.integrate import initial_contact_list
+
+    cfg = api.config_for("panov", dim=1, run__t_end=1.5)
+    ref = run(api.build(cfg), 1.5, 0.01)
+    sim = api.build(cfg)
+    static = dataclasses.replace(sim.static, contact_capacity=1)
+    carry = dataclasses.replace(sim.carry, clist=initial_contact_list(sim.state, sim.geom, static))
+    small = dataclasses.replace(sim, static=static, carry=carry)
+    res = run(small, 1.5, 0.01)
+    assert res.n_rebuild_reallocs >= 1
+    assert res.sim.static.contact_capacity > 1
+    np.testing.assert_allclose(res.gauges["target_mid"], ref.gauges["target_mid"], rtol=0, atol=1e-12)
