@@ -97,7 +97,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     if progress:
         try:
             from tqdm.auto import tqdm
-            bar = tqdm(total=n_out * n_inner, unit="step", desc="jaxsph", leave=False)
+            bar = tqdm(total=n_out * n_inner, unit="step", desc="jaxsph", leave=False, disable=None)  # off when not a tty
         except ImportError:  # pragma: no cover - tqdm is a dependency
             bar = None
     ts, gs, es, ms = [], [], [], []
