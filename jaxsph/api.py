@@ -15,12 +15,11 @@ params, geometry, static config as equinox modules) for lower-level use:
 
 from __future__ import annotations
 
-import copy
 import math
 import os
 
 from . import config as C
-from .driver import Result, SimulationError, run
+from .driver import Result, run
 from .io import RunWriter
 from .problems import get as get_problem
 

@@ -19,7 +19,6 @@ import math
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .integrate import NAN_FIELDS, advance, initial_contact_list

@@ -72,7 +72,6 @@ class RunWriter:
             with open(os.path.join(out_dir, "config.toml"), "w") as f:
                 f.write(config_toml)
         self.h5 = h5py.File(os.path.join(out_dir, "result.h5"), "w")
-        ng = len(sim.gauges)
         d = sim.static.dim
         h = self.h5
         h.attrs["jaxsph_version"] = __version__

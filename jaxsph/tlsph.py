@@ -20,7 +20,6 @@ does work ``-Σ_i V0_i P_i : Ḟ_i`` exactly when ``D = 0`` (energy-consistent).
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 __all__ = [
@@ -120,9 +119,7 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
     across cracks.  ``modulus`` is a Young's modulus per particle (Mbar).
     Returns ``[N, d]``.
     """
-    Fe = jnp.concatenate(
-        [F, F[geom.ghost_src] * geom.ghost_sign[:, :, None] * geom.ghost_sign[:, None, :]]
-    ) if geom.ghost_src.shape[0] else F
+    Fe = extend_tensor(F, geom)
     xij = x_ext[geom.nbr] - x[:, None, :]
     r2 = jnp.sum(xij**2, axis=-1)
     rs = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))  # padding bonds have r = 0

@@ -1,7 +1,5 @@
 """Test configuration: float64 on CPU, shared (session-cached) runs."""
 
-import os
-
 import jax
 
 jax.config.update("jax_enable_x64", True)

@@ -36,7 +36,6 @@ def test_ghost_partners_are_mirror_bonds():
     planes = (bonds.SymmetryPlane(1, 0.0), bonds.SymmetryPlane(1, 0.6))
     g = bonds.make_ghosts(X, planes, band=2 * 1.3 * dx)
     t = bonds.build_bonds(X, np.full(len(X), 1.3 * dx), np.zeros(len(X), int), 2.0, g)
-    Xe = np.concatenate([X, g.X])
     assert g.n > 0
     # a ghost's reference position is the reflection of its source
     np.testing.assert_allclose(g.X, g.sign * X[g.src] + g.offset)

@@ -4,7 +4,6 @@ import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from jaxsph import builder, damage, materials
 from jaxsph.builder import Body

@@ -7,7 +7,7 @@ parameters alone (no jaxsph code).  Tolerances are stated per test.
 import numpy as np
 import pytest
 
-from conftest import arrival, panov_run
+from conftest import arrival
 from hugoniot import hel, symmetric_impact, transmitted_stress
 from jaxsph import api
 from jaxsph.materials import LIBRARY

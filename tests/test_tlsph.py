@@ -1,6 +1,5 @@
 """TL-SPH operators: patch test, correction-matrix numbers, conservation."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
