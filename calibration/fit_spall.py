@@ -399,6 +399,8 @@ def main(argv=None):
     ap.add_argument("--optimizer", default="lbfgs", choices=("lbfgs", "adam", "lm"))
     ap.add_argument("--max-iter", type=int, default=30)
     ap.add_argument("--damage", default="cochran-banner", help="damage law of the model (default cochran-banner)")
+    ap.add_argument("--width", type=float, default=None,
+                    help="relative width of the differentiable mode (default: damage.width = 0.02)")
     ap.add_argument("--landscape", type=int, default=8, help="landscape grid size n (n × n; 0 = none)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
@@ -409,7 +411,7 @@ def main(argv=None):
     try:
         run_fit(a.trace, a.out, dim=a.dim, params=[p.strip() for p in a.params.split(",") if p.strip()],
                 init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
-                landscape_n=a.landscape, column=a.column, damage_model=a.damage)
+                landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width)
     except (TraceError, CalibrationError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -85,6 +85,14 @@ def parse_set(item: str):
     return path, value
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def set_value(cfg: dict, schema: dict, path: str, value) -> dict:
     """Return a copy of ``cfg`` with ``path`` set (checked against the schema)."""
     if path not in schema and not path.startswith("gauges."):
@@ -111,6 +119,10 @@ def _resolve_one(path, key: Key, value):
         out = value
     else:
         try:
+            if isinstance(value, str) and _is_number(value):
+                # a bare number in a string means the key's documented unit,
+                # as a plain number does (not the internal unit)
+                value = float(value)
             if isinstance(value, str):
                 out = U.parse_quantity(value, key.dimension or "dimensionless", key=path)
             else:

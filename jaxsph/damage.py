@@ -16,7 +16,12 @@ Initiation (``static.initiation``):
 - ``"thesis"``: the thesis' shortcut ``T_i = |σ_i n| sign((σ_i n)·n)``
   (includes shear).
 
-``T_ij = (T_i + T_j)/2``; flagged when ``T_ij > Σ``.
+``T_ij = (T_i + T_j)/2``; flagged when ``T_ij > Σ``.  Growth gate
+(``static.damage_gate``): ``"flag"`` (default, the thesis) lets a flagged bond
+grow whenever its law says, the flag being history; ``"traction"`` lets it
+grow only while ``T_ij > Σ`` at that step, so the release from a nearby crack
+arrests it (needed for fragmentation under a uniform, sustained stretch such
+as the expanding ring, where a history flag fails every bond together).
 
 Growth laws (``static.damage``), for flagged bonds:
 
@@ -169,6 +174,8 @@ def update(state, geom, params, static, x_ext, x, J=None):
     else:
         newflag = (T > dp.spall_strength * geom.strength_scale).astype(st.D.dtype)
     flag = jnp.maximum(st.flag, newflag * fm * geom.damage_region)
+    # growth gate: the flag (history) or the present traction (static.damage_gate)
+    g = flag if static.damage_gate == "flag" else newflag * fm * geom.damage_region
 
     J = tlsph.det(st.F) if J is None else J
     V = geom.V0[: static.n] * J
@@ -196,16 +203,16 @@ def update(state, geom, params, static, x_ext, x, J=None):
     S = st.S
     D = st.D
     if static.damage == "linear":
-        D = D + flag * (1.0 / dp.steps_to_failure)
+        D = D + g * (1.0 / dp.steps_to_failure)
     elif static.damage == "cochran-banner-thesis":
-        D = D + flag * _pow23(dcb / dp.d_crit, width)
+        D = D + g * _pow23(dcb / dp.d_crit, width)
     elif static.damage == "cochran-banner-total":
-        D = jnp.where(flag > 0, jnp.maximum(D, _pow23(D + dcb / dp.d_crit, width)), D)
+        D = jnp.where(g > 0, jnp.maximum(D, _pow23(D + dcb / dp.d_crit, width)), D)
     elif static.damage == "mod-a":
         dV = 0.5 * (V[:, None] + Ve[geom.nbr]) * dl / lprev
-        D = D + flag * _pow23(jnp.maximum(dV / A, 0.0) / dp.d_crit, width)
+        D = D + g * _pow23(jnp.maximum(dV / A, 0.0) / dp.d_crit, width)
     elif static.damage == "mod-b":
-        D = D + flag * _pow23(dl / dp.d_crit, width)
+        D = D + g * _pow23(dl / dp.d_crit, width)
     elif static.damage == "cochran-banner":
         # rate form: dD/dt = (w'/c)^{2/3} c / D_crit with w' = dV/dt / A the
         # void-opening rate; = the thesis' per-step increment taken over the
@@ -216,10 +223,10 @@ def update(state, geom, params, static, x_ext, x, J=None):
             dVr = 0.5 * (V[:, None] * trd[:, None] + Ve[geom.nbr] * trde[geom.nbr])
         c = 0.5 * (geom.c_c[: static.n, None] + geom.c_c[geom.nbr])
         wdot = jnp.maximum(dVr / A, 0.0)
-        S = S + flag * wdot * dt
-        D = D + flag * dt * _pow23(wdot / c, width) * c / dp.d_crit
+        S = S + g * wdot * dt
+        D = D + g * dt * _pow23(wdot / c, width) * c / dp.d_crit
     elif static.damage == "cochran-banner-volume":
-        S = S + flag * dcb
+        S = S + g * dcb
         D = jnp.maximum(D, _pow23(S / dp.d_crit, width))
     else:  # pragma: no cover - validated at the boundary
         raise ValueError(f"unknown damage law {static.damage!r}")

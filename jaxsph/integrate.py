@@ -139,7 +139,12 @@ def step(carry: Carry, params, geom, static) -> Carry:
             lost_e = tlsph.extend_scalar(lost, geom)
             keep = ~(lost[:, None] | lost_e[geom.nbr])
             wb = geom.mask.astype(dtype) * jnp.where(keep, floor + (1.0 - floor) * (1.0 - st.D), 0.0)
-        L = tlsph.correction_matrix(geom, wb, static.correction)
+        # regularised where the intact bonds stop spanning the space (a
+        # crack-face particle with a few bonds along one line): there M⁻¹
+        # grows without bound and F jumps with every change of weight
+        # (measured: J 1.007 -> 0.926 in one step, then a CFL stop in the
+        # expanding ring); exact M⁻¹ while conditioning >= 0.3
+        L = tlsph.correction_matrix(geom, wb, static.correction, regularise=dim > 1)
         gt = tlsph.corrected_gradient(geom, L)
 
     # ---- 1. forces at n --------------------------------------------------
@@ -147,7 +152,13 @@ def step(carry: Carry, params, geom, static) -> Carry:
     Finv = tlsph.inv(st.F)
     sigma = st.cauchy(with_q=True)
     P = J[:, None, None] * jnp.einsum("nab,ncb->nac", sigma, Finv)  # J σ F^{-T}
-    fint = tlsph.internal_force(P, L, geom, wb)
+    if static.damage != "none" and static.softening == "stress":
+        # continuum-damage softening: the bond's force once more times (1 - D),
+        # so a uniformly damaged particle transmits (1 - D) σ (with the weight
+        # in L alone the correction cancels a uniform damage)
+        fint = tlsph.internal_force(P, L, geom, wb * (1.0 - st.D))
+    else:
+        fint = tlsph.internal_force(P, L, geom, wb)
 
     x = geom.X + st.u
     xe = extended_positions(x, geom)

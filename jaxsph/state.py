@@ -124,6 +124,8 @@ class Static(eqx.Module):
     break_criterion: str = eqx.field(static=True, default="none")
     smooth: bool = eqx.field(static=True, default=False)
     damage_volume: str = eqx.field(static=True, default="bond")  # "bond" or "particles" (rate law's dV)
+    softening: str = eqx.field(static=True, default="connectivity")  # or "stress": force × (1 - D) again (CDM)
+    damage_gate: str = eqx.field(static=True, default="flag")  # growth while flagged ("flag") or while T > Σ ("traction")
     gauge_fields: tuple = eqx.field(static=True, default=())
     lock_transverse: bool = eqx.field(static=True, default=False)
 

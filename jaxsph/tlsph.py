@@ -103,14 +103,44 @@ def _safe_inverse(M, fallback_tol=1e-3):
     return jnp.where(ok[:, None, None], inv(Msafe), eye)
 
 
-def correction_matrix(geom, wb, correction: bool = True):
-    """``L_i [N, d, d]`` from intact bonds ``wb [N, K]`` (identity if off)."""
+REG_START = 0.3  # conditioning below which the correction is regularised (undamaged lattice: >= 0.65)
+REG_EPS = 0.1  # regulariser at conditioning 0, relative to max|M|
+
+
+def correction_matrix(geom, wb, correction: bool = True, regularise: bool = False):
+    """``L_i [N, d, d]`` from intact bonds ``wb [N, K]`` (identity if off).
+
+    With ``regularise`` (damaged 2-D/3-D bodies): where the conditioning
+    ``c = |det M| / max|M|^d`` drops below ``REG_START`` (the bonds left
+    nearly along one line), ``L = (MᵀM + ε² I)⁻¹ Mᵀ`` with
+    ``ε = REG_EPS · max|M| · (1 - c/REG_START)``: bounded, continuous in the
+    weights, and the unsupported direction measures no deformation; exactly
+    ``M⁻¹`` at ``c >= REG_START``."""
     n, _, d = geom.grad0.shape
     if not correction:
         return jnp.broadcast_to(jnp.eye(d, dtype=geom.grad0.dtype), (n, d, d))
     V0j = geom.V0[geom.nbr] * wb
     M = jnp.einsum("nk,nka,nkb->nab", V0j, geom.grad0, geom.dX)
-    return _safe_inverse(M)
+    if not regularise:
+        return _safe_inverse(M)
+    mx = jnp.max(jnp.abs(M), axis=(-2, -1))
+    cond = jnp.abs(det(M)) / jnp.maximum(mx**d, 1e-300)
+    eps = REG_EPS * mx * jnp.clip(1.0 - cond / REG_START, 0.0, 1.0)
+    eye = jnp.eye(d, dtype=M.dtype)
+    MtM = jnp.einsum("nba,nbc->nac", M, M) + (eps**2)[:, None, None] * eye
+    Lreg = jnp.einsum("nab,ncb->nac", _safe_inverse(MtM), M)
+    return jnp.where((cond >= REG_START)[:, None, None], _safe_inverse(M), Lreg)
+
+
+def conditioning(geom, wb):
+    """``|det M| / max|M|^d`` ``[N]`` of the correction matrix's ``M`` from
+    bonds weighted by ``wb``: about 1 in the bulk, 0.65 on a free face of
+    the reference lattice, → 0 when the intact bonds stop spanning the space
+    (all along one line after fracture)."""
+    d = geom.grad0.shape[-1]
+    M = jnp.einsum("nk,nka,nkb->nab", geom.V0[geom.nbr] * wb, geom.grad0, geom.dX)
+    scale = jnp.max(jnp.abs(M), axis=(-2, -1)) ** d
+    return jnp.abs(det(M)) / jnp.maximum(scale, 1e-300)
 
 
 def corrected_gradient(geom, L):

@@ -125,3 +125,33 @@ def test_nan_is_reported_with_particle_step_and_field(tmp_path):
     assert "non-finite" in msg and "particle 130 (target particle 30" in msg and "step 0" in msg
     assert "\n" not in msg
     assert (tmp_path / "nan" / "summary.json").exists()
+
+
+def test_bare_number_string_is_in_the_documented_unit():
+    """``"0.18"`` for a GPa key is 0.18 GPa (as the plain number 0.18 and the
+    CLI's --set are), not 0.18 in the internal unit (Mbar) — measured: the
+    string used to give Σ = 18 GPa silently."""
+    import jaxsph.api as api
+
+    vals = [api.resolve_config(api.config_for("ring", damage__spall_strength=v))["damage.spall_strength"]
+            for v in ("0.18", 0.18, "0.18 GPa", "180 MPa")]
+    assert vals == pytest.approx([0.0018] * 4, rel=1e-12)
+
+
+def test_ring_flaws_resolution_free_and_equal_on_both_copies():
+    """The ring's flaw field has ``round(2πR / flaw_size)`` bins at every
+    spacing, and both copies of a bond carry the same Σ multiplier."""
+    import math
+
+    import numpy as np
+
+    import jaxsph.api as api
+
+    for sp in (0.2, 0.1):
+        sim = api.build(api.config_for("ring", sph__spacing=sp, run__t_end=0.1))
+        assert sim.meta["flaw_bins"] == round(2 * math.pi * 10.0 / 0.5)
+        g = sim.geom
+        s = np.asarray(g.strength_scale)
+        m = np.asarray(g.mask)
+        np.testing.assert_array_equal(s[m], s[np.asarray(g.partner_row), np.asarray(g.partner_slot)][m])
+        assert s[m].std() > 0.02  # 5 % scatter by default

@@ -170,3 +170,49 @@ def test_bond_break_criteria_1d():
         cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
         X = builder.lattice_block([0.0, 0.0], [0.03, 0.03], 0.005, 2)
         builder.assemble([Body("p", X, 0.005, 0)], (cu,), dim=2, damage="linear", damage_break="bond-break-1")
+
+
+def test_traction_gate_stops_growth_below_spall_strength():
+    """``damage_gate = "traction"``: a flagged bond grows only while T > Σ now;
+    with the history flag (default) it grows on (thesis linear law: 1/N_f per
+    step, so the hand value is exact)."""
+    sig = None
+    for gate, expect in (("flag", 1.0 / 20.0), ("traction", 0.0)):
+        sim = _bar("linear", damage_gate=gate)
+        sig = float(sim.params.damage.spall_strength)
+        D, flag, S = _update(sim, _loaded(sim, -0.5 * sig, 0.0, flag=1.0))  # flagged earlier, T = Σ/2 now
+        m = np.asarray(sim.geom.mask)
+        np.testing.assert_allclose(np.asarray(D)[m], expect, rtol=1e-12)
+        assert np.all(np.asarray(flag)[m] == 1.0)  # the flag stays history
+    sim = _bar("linear", damage_gate="traction")
+    D, _, _ = _update(sim, _loaded(sim, -1.01 * sig, 0.0))  # above Σ: grows as the flag law does
+    np.testing.assert_allclose(np.asarray(D)[np.asarray(sim.geom.mask)], 1.0 / 20.0, rtol=1e-12)
+
+
+def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
+    """Uniform damage D on every bond of a uniformly stretched bar: with the
+    weight in every sum the correction matrix cancels it (the end particle's
+    force — the bar's stress times its area — is unchanged); with
+    ``softening = "stress"`` it is (1 − D) times the undamaged force (nominal
+    stress (1 − D) σ, continuum damage).  Exact ratios (round-off)."""
+    from jaxsph.integrate import step
+
+    def end_force(softening, D):
+        sim = _bar("linear", damage_softening=softening)
+        st = sim.state
+        n = st.u.shape[0]
+        eps = 1e-3
+        F = jnp.full((n, 1, 1), 1.0 + eps)
+        u = (sim.geom.X * eps)
+        st = dataclasses.replace(st, u=u, F=F, s=jnp.zeros_like(st.s), p=jnp.full(n, -1e-3),
+                                 D=jnp.where(sim.geom.mask, D, 0.0), v=jnp.zeros_like(st.v))
+        c = step(dataclasses.replace(sim.carry, state=st), sim.params, sim.geom, sim.static)
+        c = c[0] if isinstance(c, tuple) else c
+        dt = float(sim.params.dt)
+        return float(c.state.v[0, 0]) * float(sim.geom.mass[0]) / dt
+
+    f0 = end_force("connectivity", 0.0)
+    assert abs(f0) > 0
+    for D in (0.3, 0.75):
+        np.testing.assert_allclose(end_force("connectivity", D), f0, rtol=1e-10)
+        np.testing.assert_allclose(end_force("stress", D), (1 - D) * f0, rtol=1e-10)

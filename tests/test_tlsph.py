@@ -97,3 +97,33 @@ def test_contact_force_is_repulsive_only():
             K = float(g.K_c[0])
             assert fs[1] == pytest.approx(-K / dx * 0.001, rel=1e-12)  # pushes a (left) to -x
             assert float(pe) == pytest.approx(0.5 * K / dx * 0.001**2, rel=1e-12)
+
+
+def test_regularised_correction_exact_in_bulk_bounded_when_collinear():
+    """``correction_matrix(regularise=True)`` (damaged 2-D/3-D bodies) is
+    exactly ``M⁻¹`` on the undamaged lattice (its conditioning is >= 0.65,
+    above REG_START = 0.3), and where only collinear bonds are left (cond =
+    0) it is finite and bounded: each singular value σ/(σ² + ε²) <= 1/(2ε),
+    ε = REG_EPS·max|M| — where the plain inverse falls back to the identity."""
+    sim = _block(2)
+    g = sim.geom
+    wb = g.mask.astype(jnp.float64)
+    exact = tlsph.correction_matrix(g, wb)
+    reg = tlsph.correction_matrix(g, wb, regularise=True)
+    assert float(jnp.max(tlsph.conditioning(g, wb))) <= 1.0 + 1e-12
+    assert float(jnp.min(tlsph.conditioning(g, wb))) > tlsph.REG_START
+    np.testing.assert_array_equal(np.asarray(reg), np.asarray(exact))
+    # keep only bonds along ±x: M has rank 1
+    dX = np.asarray(g.dX)
+    along = np.abs(dX[..., 1]) < 1e-12 * np.maximum(np.abs(dX[..., 0]), 1e-30)
+    wl = jnp.asarray(np.asarray(g.mask) & along, jnp.float64)
+    i = int(np.argmax(np.asarray(wl).sum(1)))
+    cond = float(tlsph.conditioning(g, wl)[i])
+    assert cond < 1e-10
+    M = np.einsum("k,ka,kb->ab", np.asarray(g.V0[g.nbr[i]] * wl[i]), np.asarray(g.grad0[i]), dX[i])
+    L = np.asarray(tlsph.correction_matrix(g, wl, regularise=True)[i])
+    eps = tlsph.REG_EPS * np.abs(M).max()
+    assert np.all(np.isfinite(L))
+    assert np.linalg.norm(L, 2) <= 1.0 / (2 * eps) * (1 + 1e-12)
+    # the supported direction is still measured: L_xx M_xx = σ²/(σ² + ε²)
+    np.testing.assert_allclose(L[0, 0] * M[0, 0], M[0, 0] ** 2 / (M[0, 0] ** 2 + eps**2), rtol=1e-10)

@@ -60,6 +60,13 @@ DAMAGE_SCHEMA = {
     "damage.theta": Key(180.0, "", "dimensionless", "angular criterion: full cone angle θ_D (degrees)", positive=True),
     "damage.volume": Key("bond", doc="cochran-banner law: void volume rate from the bond's opening (bond) or the "
                          "particles' tr d (particles, the thesis' dV)", choices=("bond", "particles"), kind=str),
+    "damage.growth": Key("flag", doc="damage grows on a flagged bond (flag: the flag is history, thesis) or only while "
+                         "its traction exceeds Σ now (traction: release from a nearby crack arrests it)",
+                         choices=("flag", "traction"), kind=str),
+    "damage.softening": Key("connectivity", doc="what damage does to a bond's force: connectivity (weight 1 - D in "
+                            "every sum; a uniformly damaged particle still carries its full stress) or stress (the "
+                            "force once more times 1 - D: nominal stress (1 - D) σ, continuum-damage softening)",
+                            choices=("connectivity", "stress"), kind=str),
     "damage.smooth": Key(False, doc="differentiable mode: smooth flag, power and contact switch-on (calibration)",
                          kind=bool),
     "damage.width": Key(0.02, "", "dimensionless", "relative width of the differentiable mode: flag over ±width·Σ, "
@@ -89,7 +96,7 @@ def damage_kwargs(res, dtype):
     )
     return dict(damage=res["damage.model"], damage_params=params, damage_initiation=res["damage.initiation"],
                 damage_area=res["damage.area"], damage_break=res["damage.break"],
-                damage_volume=res["damage.volume"], damage_smooth=res["damage.smooth"],
+                damage_volume=res["damage.volume"], damage_gate=res["damage.growth"], damage_softening=res["damage.softening"], damage_smooth=res["damage.smooth"],
                 damage_scatter=res["damage.scatter"], damage_seed=res["damage.seed"])
 
 

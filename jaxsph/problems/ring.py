@@ -49,7 +49,12 @@ SCHEMA = {
     "ring.velocity": Key(200.0, "m/s", "velocity", "radial velocity at t = 0 (strain rate v/R)", positive=True),
     "ring.perturbation": Key(0.02, "", "dimensionless", "relative amplitude of the seeded velocity perturbation",
                              nonnegative=True),
-    "ring.seed": Key(1, doc="random seed of the perturbation", kind=int),
+    "ring.seed": Key(1, doc="random seed of the perturbation and the flaws", kind=int),
+    "ring.flaw_scatter": Key(0.05, "", "dimensionless", "relative scatter of the spall-strength multiplier of the "
+                             "flaws (one value per angular bin of width ring.flaw_size, across the wall)",
+                             nonnegative=True),
+    "ring.flaw_size": Key(0.5, "mm", "length", "angular size of a flaw bin, at the mean radius (resolution-free)",
+                          positive=True),
     **material_schema(MATERIAL_NAMES),
 }
 # ring defaults: 2-D, a coarser lattice, a longer run, Σ below the flow stress (see module docstring)
@@ -60,6 +65,10 @@ SCHEMA["sph.spacing"] = Key(0.2, "mm", "length", "particle spacing", positive=Tr
 SCHEMA["damage.spall_strength"] = Key(0.15, "GPa", "stress", "bond traction at which damage starts (below the "
                                       "ring's flow stress; see the problem docstring)", positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str)
+SCHEMA["damage.growth"] = Key("traction", doc="damage grows only while the bond traction exceeds Σ (release from a "
+                              "crack arrests its neighbours)", choices=("flag", "traction"), kind=str)
+SCHEMA["damage.softening"] = Key("stress", doc="a damaged bond's force times (1 - D) once more (nominal stress "
+                                 "(1 - D) σ)", choices=("connectivity", "stress"), kind=str)
 
 
 def ring_particles(R, t, dx):
@@ -74,6 +83,28 @@ def ring_particles(R, t, dx):
         lay.append(np.full(n_t, k))
         col.append(th)
     return np.concatenate(pts), np.concatenate(lay), np.concatenate(col)
+
+
+def _with_flaws(sim, X, R, size, scatter, seed):
+    """Multiply each bond's Σ by its flaw bin's seeded factor (the bin of the
+    bond's midpoint angle; bins of arc length ``size`` at ``R``, so the flaw
+    field does not change with the particle spacing)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    g = sim.geom
+    nbr, mask = np.asarray(g.nbr), np.asarray(g.mask)
+    n_bin = max(1, int(round(2 * math.pi * R / size)))
+    rng = np.random.default_rng(seed + 7919)
+    fac = np.clip(1.0 + scatter * rng.standard_normal(n_bin), 0.5, 1.5)
+    mid = 0.5 * (X[:, None, :] + X[nbr])
+    th = np.mod(np.arctan2(mid[..., 1], mid[..., 0]), 2 * math.pi)
+    b = np.minimum((th / (2 * math.pi) * n_bin).astype(int), n_bin - 1)
+    scale = np.where(mask, np.asarray(g.strength_scale) * fac[b], 1.0)
+    geom = eqx.tree_at(lambda gg: gg.strength_scale, g, jnp.asarray(scale, g.strength_scale.dtype))
+    sim.geom = geom
+    sim.meta["flaw_bins"] = n_bin
+    return sim
 
 
 def build(res):
@@ -96,6 +127,8 @@ def build(res):
     g0 = outer[np.argmin(np.abs(np.arctan2(X[outer, 1], X[outer, 0])))]
     gauges = [Gauge("radial_velocity", np.array([g0]), "velocity_x")]
     sim = assemble([body], mats, gauges=gauges, **builder_kwargs(res))
+    if res["ring.flaw_scatter"] > 0:
+        sim = _with_flaws(sim, X, R, res["ring.flaw_size"], res["ring.flaw_scatter"], res["ring.seed"])
     rho = float(mats[0].rho0)
     c = float(np.sqrt(sim.geom.K_c[0] / sim.geom.rho_c[0]))
     rate = res["ring.velocity"] / R  # 1/µs
