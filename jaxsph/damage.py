@@ -135,8 +135,9 @@ def _pow23(x, width):
     return (jnp.maximum(x, 0.0) + a) ** (2.0 / 3.0) - a ** (2.0 / 3.0)
 
 
-def bond_traction(sigma, sigma_e, nvec, nbr, mode: str):
-    """``T_ij = (T_i + T_j)/2`` ``[N, K]`` from Cauchy stresses without ``q``."""
+def bond_traction(sigma, sigma_e, nvec, nbr, mode: str, ends: bool = False):
+    """``T_ij = (T_i + T_j)/2`` ``[N, K]`` from Cauchy stresses without ``q``
+    (with ``ends``: the pair ``(T_i, T_j)``)."""
     sn_i = jnp.einsum("nab,nkb->nka", sigma, nvec)
     sn_j = jnp.einsum("nkab,nkb->nka", sigma_e[nbr], -nvec)
     if mode == "normal":
@@ -147,6 +148,8 @@ def bond_traction(sigma, sigma_e, nvec, nbr, mode: str):
             mag = jnp.sqrt(jnp.maximum(jnp.sum(sn * sn, -1), 1e-300))
             return mag * jnp.sign(jnp.sum(sn * nn, -1))
         Ti, Tj = t(sn_i, nvec), t(sn_j, -nvec)
+    if ends:
+        return Ti, Tj
     return 0.5 * (Ti + Tj)
 
 
@@ -166,16 +169,23 @@ def update(state, geom, params, static, x_ext, x, J=None):
     nvec = xij / l[..., None]
 
     sigma = st.cauchy(with_q=False)
-    T = bond_traction(sigma, tlsph.extend_tensor(sigma, geom), nvec, geom.nbr, static.initiation)
-    if static.smooth:
-        # relative width: the flag rises over ±width·Σ around T = Σ
-        sig = dp.spall_strength * geom.strength_scale
-        newflag = jax.nn.sigmoid((T - sig) / (dp.width * sig))
-    else:
-        newflag = (T > dp.spall_strength * geom.strength_scale).astype(st.D.dtype)
+    Ti, Tj = bond_traction(sigma, tlsph.extend_tensor(sigma, geom), nvec, geom.nbr, static.initiation, ends=True)
+    T = 0.5 * (Ti + Tj)
+    sig = dp.spall_strength * geom.strength_scale
+
+    def above(Tb):
+        if static.smooth:  # relative width: the flag rises over ±width·Σ around T = Σ
+            return jax.nn.sigmoid((Tb - sig) / (dp.width * sig))
+        return (Tb > sig).astype(st.D.dtype)
+
+    newflag = above(T)
     flag = jnp.maximum(st.flag, newflag * fm * geom.damage_region)
-    # growth gate: the flag (history) or the present traction (static.damage_gate)
-    g = flag if static.damage_gate == "flag" else newflag * fm * geom.damage_region
+    # growth gate: the flag (history), or the present traction at *both* ends
+    # (static.damage_gate = "traction"): a bond from a released particle into
+    # a damaged zone, whose particles keep their (hardened) effective stress,
+    # does not grow — with the mean the damaged zone ate its released
+    # neighbours as a front (measured in the expanding ring)
+    g = flag if static.damage_gate == "flag" else above(jnp.minimum(Ti, Tj)) * fm * geom.damage_region
 
     J = tlsph.det(st.F) if J is None else J
     V = geom.V0[: static.n] * J

@@ -109,6 +109,11 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     err_msg = None
     while done < n_out:
         m = min(per_chunk, n_out - done)
+        every = getattr(writer, "snap_every", None)
+        if every:
+            # end the chunk on the next snapshot's output, so snapshots are
+            # taken at their own times (a chunk's end is the only state seen)
+            m = min(m, (done // every + 1) * every - done)
         tc = time.perf_counter()
         new, rec = advance(carry, sim.params, sim.geom, sim.static, m, n_inner)
         rec = jax.tree_util.tree_map(np.asarray, rec)

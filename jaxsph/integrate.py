@@ -286,6 +286,10 @@ def step(carry: Carry, params, geom, static) -> Carry:
         nan_field=jnp.where(nan_new, first_f.astype(jnp.int32), err.nan_field),
     )
     ke = 0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + v_new**2))
+    # after a failed check the state is frozen at the last good step, so the
+    # rest of the chunk cannot overwrite it (the driver writes that state)
+    failed = (errors.cfl_step >= 0) | (errors.nan_step >= 0)
+    new = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), st, new)
     return Carry(state=new, clist=clist, errors=errors, step=k + 1), (pe, ke)
 
 

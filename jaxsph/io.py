@@ -102,6 +102,7 @@ class RunWriter:
             ds = geo.create_dataset(name, data=np.asarray(arr, float))
             ds.attrs["units"] = unit
         self.snap = h.create_group("snapshots")
+        self.last_snap_t = None
         self.snap_every = max(1, (n_out_expected or 1) // max(snapshots, 1)) if snapshots else None
         self.n_written = 0
         self.n_snap = 0
@@ -144,6 +145,7 @@ class RunWriter:
         st = carry.state
         grp = self.snap.create_group(f"{self.n_snap:04d}")
         grp.attrs["time_us"] = float(st.t)
+        self.last_snap_t = float(st.t)
         sim = self.sim
         fields = {
             "x": (np.asarray(sim.geom.X + st.u), "cm"),
@@ -203,7 +205,9 @@ class RunWriter:
         return out
 
     def close(self, res, error=None, extra=None):
-        if self.n_written:
+        # the final state (the last good one after a failed check), unless it
+        # is the last snapshot already
+        if self.n_written and float(res.sim.carry.state.t) != self.last_snap_t:
             self.snapshot(res.sim.carry)
         try:
             dmg = self._damage_outputs(res)

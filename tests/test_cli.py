@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import h5py
+import numpy as np
 import pytest
 
 from jaxsph.cli import main
@@ -93,6 +94,26 @@ def test_cfl_violation_stops_and_keeps_output(tmp_path, capsys):
     rows = list(csv.reader((out / "gauges.csv").read_text().splitlines()))
     assert len(rows) > 2  # what was computed before the violation is kept
     assert json.loads((out / "summary.json").read_text())["error"].startswith("CFL violated")
+    # the final snapshot is the last good state (frozen at the failed step,
+    # not what the rest of the chunk made of it) and is finite
+    t_fail = float(err.split("t = ")[1].split()[0])
+    with h5py.File(out / "result.h5") as f:
+        last = f["snapshots"][sorted(f["snapshots"])[-1]]
+        assert last.attrs["time_us"] <= t_fail + 1e-9
+        assert last.attrs["time_us"] >= float(f["time"][-1]) - 1e-9
+        assert all(np.all(np.isfinite(last[k][:])) for k in last)
+
+
+def test_snapshots_at_distinct_increasing_times(tmp_path):
+    """``run.snapshots = 4`` gives 4 snapshots at t_end/4 intervals (chunks end
+    on snapshot outputs), even with a chunk longer than the run."""
+    out = tmp_path / "snaps"
+    rc = main(["run", "panov", "--out", str(out), "--damage", "none", "--set", "run.t_end=0.8",
+               "--set", "run.snapshots=4", "--set", "run.chunk_steps=100000", "--no-progress"])
+    assert rc == 0
+    with h5py.File(out / "result.h5") as f:
+        times = [float(f["snapshots"][k].attrs["time_us"]) for k in sorted(f["snapshots"])]
+    np.testing.assert_allclose(times, [0.2, 0.4, 0.6, 0.8], atol=1e-9)
 
 
 def test_console_script_entry_point(tmp_path):
@@ -154,4 +175,4 @@ def test_ring_flaws_resolution_free_and_equal_on_both_copies():
         s = np.asarray(g.strength_scale)
         m = np.asarray(g.mask)
         np.testing.assert_array_equal(s[m], s[np.asarray(g.partner_row), np.asarray(g.partner_slot)][m])
-        assert s[m].std() > 0.02  # 5 % scatter by default
+        assert s[m].std() > 0.05  # 20 % scatter by default (clipped to [0.5, 1.5])

@@ -216,3 +216,27 @@ def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
     for D in (0.3, 0.75):
         np.testing.assert_allclose(end_force("connectivity", D), f0, rtol=1e-10)
         np.testing.assert_allclose(end_force("stress", D), (1 - D) * f0, rtol=1e-10)
+
+
+def test_traction_gate_needs_both_ends_above_spall_strength():
+    """A bond from a particle at 1.5 Σ to one at 0.6 Σ: the mean (1.05 Σ)
+    flags it, and the history-flag law grows it by 1/N_f; the traction gate
+    grows it only if *both* ends exceed Σ (a released particle next to a
+    damaged zone is not eaten by the zone's effective stress)."""
+    for gate, expect in (("flag", 1.0 / 20.0), ("traction", 0.0)):
+        sim = _bar("linear", damage_gate=gate)
+        sig = float(sim.params.damage.spall_strength)
+        st = _loaded(sim, 0.0, 0.0)
+        n = st.p.shape[0]
+        X = np.asarray(sim.geom.X[:, 0])
+        hi = X < 0.5 * (X.min() + X.max())
+        st = dataclasses.replace(st, p=jnp.asarray(np.where(hi, -1.5 * sig, -0.6 * sig)))
+        D, flag, _ = _update(sim, st)
+        nbr, m = np.asarray(sim.geom.nbr), np.asarray(sim.geom.mask)
+        mixed = m & (hi[:, None] != hi[np.clip(nbr, 0, n - 1)])
+        mean_above = mixed & (np.abs(X[:, None] - X[np.clip(nbr, 0, n - 1)]) < 0.0051)  # nearest neighbours
+        assert mean_above.any()
+        assert np.all(np.asarray(flag)[mean_above] == 1.0)
+        np.testing.assert_allclose(np.asarray(D)[mean_above], expect, rtol=1e-12)
+        both = m & hi[:, None] & hi[np.clip(nbr, 0, n - 1)]
+        np.testing.assert_allclose(np.asarray(D)[both], 1.0 / 20.0, rtol=1e-12)

@@ -14,10 +14,16 @@ square lattice, so a particle's volume is ``ℓ²`` to within the ring's
 curvature (``t / R`` ≪ 1).
 
 Plastic flow caps the hoop stress of a thin ring near its flow stress
-(σ_θ ≈ 2 σ0/√3 ≈ 0.17 GPa for OFHC in plane strain), far below the
-plate-impact spall strength (1.2 GPa): with that Σ the ring stretches
-without a single flagged bond.  The problem's default Σ is therefore
-0.15 GPa — a fracture-machinery test, not a copper calibration.  The
+(σ_θ ≈ 2 σ0/√3 ≈ 0.17 GPa for OFHC in plane strain, rising by 0.58 GPa per
+unit plastic strain), far below the plate-impact spall strength (1.2 GPa):
+with that Σ the ring stretches without a single flagged bond.  The
+problem's default Σ is therefore 0.2 GPa, with a seeded flaw field
+(``ring.flaw_scatter`` = 0.2 relative, one value per ``ring.flaw_size`` =
+0.5 mm of arc, so the flaws do not change with the spacing), growth gated
+by the present traction at both ends of a bond (``damage.growth =
+traction``: a crack's release arrests its neighbours) — a fracture-machinery
+test, not a copper calibration.  **Not working yet** (README, *Status*): the
+runs stop on a CFL violation at 3–6 µs.  The
 reference estimate is Grady & Kipp's stress-limited fragment size
 ``s = 2 Σ / (ρ c ε̇)`` (time to load to Σ at ε̇, ``Σ/(ρ c² ε̇)``, times the
 two unloading waves from neighbouring cracks; Grady, J. Mech. Phys.
@@ -50,7 +56,7 @@ SCHEMA = {
     "ring.perturbation": Key(0.02, "", "dimensionless", "relative amplitude of the seeded velocity perturbation",
                              nonnegative=True),
     "ring.seed": Key(1, doc="random seed of the perturbation and the flaws", kind=int),
-    "ring.flaw_scatter": Key(0.05, "", "dimensionless", "relative scatter of the spall-strength multiplier of the "
+    "ring.flaw_scatter": Key(0.2, "", "dimensionless", "relative scatter of the spall-strength multiplier of the "
                              "flaws (one value per angular bin of width ring.flaw_size, across the wall)",
                              nonnegative=True),
     "ring.flaw_size": Key(0.5, "mm", "length", "angular size of a flaw bin, at the mean radius (resolution-free)",
@@ -62,13 +68,11 @@ SCHEMA["run.dim"] = Key(2, doc="the ring is 2-D plane strain", choices=(2,), kin
 SCHEMA["run.t_end"] = Key(20.0, "us", "time", "end time of the run", positive=True)
 SCHEMA["run.output_dt"] = Key(0.05, "us", "time", "interval between recorded outputs", positive=True)
 SCHEMA["sph.spacing"] = Key(0.2, "mm", "length", "particle spacing", positive=True)
-SCHEMA["damage.spall_strength"] = Key(0.15, "GPa", "stress", "bond traction at which damage starts (below the "
-                                      "ring's flow stress; see the problem docstring)", positive=True)
+SCHEMA["damage.spall_strength"] = Key(0.2, "GPa", "stress", "bond traction at which damage starts (just above the "
+                                      "ring's initial flow stress; see the problem docstring)", positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str)
 SCHEMA["damage.growth"] = Key("traction", doc="damage grows only while the bond traction exceeds Σ (release from a "
                               "crack arrests its neighbours)", choices=("flag", "traction"), kind=str)
-SCHEMA["damage.softening"] = Key("stress", doc="a damaged bond's force times (1 - D) once more (nominal stress "
-                                 "(1 - D) σ)", choices=("connectivity", "stress"), kind=str)
 
 
 def ring_particles(R, t, dx):
