@@ -87,7 +87,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
              contact_q1=1.5, contact_q2=0.06, correction=True, symmetry_planes=(),
              walls=(), velocity_bcs=(), gauges=(), damage="none", damage_params=None,
              lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5, output_dt=None,
-             damage_initiation="normal", damage_area="normalised", damage_break="none", damage_smooth=False, damage_volume="bond", damage_gate="flag", damage_softening="connectivity", damage_scatter=0.0, damage_seed=0,
+             damage_initiation="normal", damage_area="normalised", damage_break="none", damage_smooth=False, damage_volume="bond", damage_gate="flag", damage_softening="connectivity", contact_rest="spacing", damage_scatter=0.0, damage_seed=0,
              damage_region=None):
     """Build a :class:`Simulation`.
 
@@ -107,7 +107,8 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
                           ("damage_area", damage_area, AREAS), ("damage_break", damage_break, BREAKS),
                           ("damage_volume", damage_volume, ("bond", "particles")),
                           ("damage_gate", damage_gate, ("flag", "traction")),
-                          ("damage_softening", damage_softening, ("connectivity", "stress"))):
+                          ("damage_softening", damage_softening, ("connectivity", "stress", "reference")),
+                          ("contact_rest", contact_rest, ("spacing", "at-damage"))):
         if val not in ok:
             raise ValueError(f"{name} = {val!r}: expected one of {', '.join(ok)}")
     if damage_break.startswith("bond-break") and dim != 1:
@@ -235,6 +236,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         eps_p=jnp.zeros(n, dtype), F=jnp.broadcast_to(jnp.eye(dim, dtype=dtype), (n, dim, dim)),
         d=jnp.zeros((n, dim, dim), dtype), D=jnp.zeros((n, K), dtype), flag=jnp.zeros((n, K), dtype),
         S=jnp.zeros((n, K), dtype), t_break=jnp.full((n, K), jnp.inf, dtype),
+        l_touch=jnp.full((n, K), jnp.inf, dtype),
         ledger=Ledger(z, z, z),
     )
     ne = n + ghosts.n
@@ -247,7 +249,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         contact=contact, contact_capacity=8, cell_capacity=cell_cap, contact_skin=contact_skin,
         hash_size=1 << max(4, int(math.ceil(math.log2(8 * ne)))), hourglass=bool(hourglass > 0),
         damage=damage, initiation=damage_initiation, area=damage_area, break_criterion=damage_break,
-        smooth=damage_smooth, damage_volume=damage_volume, damage_gate=damage_gate, softening=damage_softening, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
+        smooth=damage_smooth, damage_volume=damage_volume, damage_gate=damage_gate, softening=damage_softening, contact_rest=contact_rest, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
     )
     # measure the contact-list occupancy at t = 0 and allocate with margin
     probe = initial_contact_list(state, geom, static, capacity=max(64, 4 * K))

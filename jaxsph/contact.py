@@ -51,13 +51,14 @@ def active_pairs(clist, broken, damage=None):
     return jnp.where(clist.valid, jnp.where(clist.slot < 0, 1.0, w), 0.0)
 
 
-def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_width=None):
+def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_width=None, rest=None):
     """Return ``(f_spring [N, d], f_damp [N, d], potential)``.
 
     ``smooth_width`` (differentiable mode): the overlap ``max(δ, 0)`` becomes
     a C¹ ramp (``δ²/2ε`` up to ``ε = smooth_width · r_c``, then
     ``δ - ε/2``) and the damper is switched on over the same ``ε``, so the
-    contact force has a continuous slope and no force at ``δ ≤ 0``."""
+    contact force has a continuous slope and no force at ``δ ≤ 0``.
+    ``rest [N, C]``: a per-pair rest length below ``r_c`` (or ``inf``)."""
     n = clist.idx.shape[0]
     j = clist.idx
     xij = x_ext[j] - x_ext[:n, None, :]
@@ -69,6 +70,8 @@ def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_wi
     li = geom.spacing[:n, None]
     lj = geom.spacing[j]
     rc = 0.5 * (li + lj)
+    if rest is not None:  # [N, C] per-pair rest length (bonded pairs: length when damage began)
+        rc = jnp.minimum(rc, rest)
     delta = rc - r
     if smooth_width is None:
         on = (active > 0) & (delta > 0)

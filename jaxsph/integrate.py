@@ -102,6 +102,20 @@ def _material_moduli(params, static, state, J):
     return _per_body(static, f, J, state.E, state.p, state.eps_p)
 
 
+def _touch_length(st, D_new, xe, x, geom, static):
+    """Contact rest length of a bonded pair (``contact.rest_length =
+    at-damage``): the bond's length at the step it first took damage, so a
+    pair that plastic flow had already brought closer than a spacing is not
+    pushed apart as its bond weakens (measured in the expanding ring: energy
+    +78 % with the spacing as rest length, +2.8 % without contact)."""
+    if static.contact_rest != "at-damage":
+        return st.l_touch
+    xij = xe[geom.nbr] - x[:, None, :]
+    l = jnp.sqrt(jnp.sum(xij**2, -1))
+    first = (D_new > 0) & ~jnp.isfinite(st.l_touch) & geom.mask
+    return jnp.where(first, l, st.l_touch)
+
+
 def step(carry: Carry, params, geom, static) -> Carry:
     """Advance one time step (pure)."""
     st = carry.state
@@ -144,8 +158,15 @@ def step(carry: Carry, params, geom, static) -> Carry:
         # grows without bound and F jumps with every change of weight
         # (measured: J 1.007 -> 0.926 in one step, then a CFL stop in the
         # expanding ring); exact M⁻¹ while conditioning >= 0.3
-        L = tlsph.correction_matrix(geom, wb, static.correction, regularise=dim > 1)
-        gt = tlsph.corrected_gradient(geom, L)
+        if static.softening == "reference":
+            # the reference correction for every bond: damage scales F - I,
+            # Ḟ and the force alike (no renormalisation of the weights, so a
+            # particle held by a few damaged bonds does not measure the crack
+            # opening as its own strain)
+            L, gt = geom.L0, geom.gt0
+        else:
+            L = tlsph.correction_matrix(geom, wb, static.correction, regularise=dim > 1)
+            gt = tlsph.corrected_gradient(geom, L)
 
     # ---- 1. forces at n --------------------------------------------------
     J = tlsph.det(st.F)
@@ -179,8 +200,13 @@ def step(carry: Carry, params, geom, static) -> Carry:
         )
         active = _contact.active_pairs(clist, broken | ~geom.mask,
                                         None if static.damage == "none" else st.D)
+        rest = None
+        if static.contact_rest == "at-damage":
+            slot = jnp.clip(clist.slot, 0, None)
+            lt = st.l_touch[jnp.arange(n)[:, None], slot]
+            rest = jnp.where(clist.slot >= 0, lt, jnp.inf)
         fs, fd, pe_c = _contact.contact_force(xe, ve, clist, active, geom, params, dim,
-                                              params.damage.width if static.smooth else None)
+                                              params.damage.width if static.smooth else None, rest=rest)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     fs, fd, pe_w = _contact.wall_force(x, st.v, geom, params, dim)
     f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
@@ -260,6 +286,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
         t=st.t + dt, u=u_new, v=v_new, s=s_new, p=p_new, q=q_new, E=E_new, eps_p=ep_new,
         F=F_new, d=dr, D=D_new, flag=flag_new, S=S_new,
         t_break=jnp.where((D_new >= 1.0) & ~broken, st.t + dt, st.t_break), ledger=ledger,
+        l_touch=_touch_length(st, D_new, xe, x, geom, static),
     )
 
     # ---- checks -----------------------------------------------------------

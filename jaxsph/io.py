@@ -193,6 +193,7 @@ class RunWriter:
         ds.attrs["units"] = "g,1"
         self._fragments = fr
         out = {"damage_model": sim.static.damage, "n_fragments": int(fr.n),
+               "n_fragments_10plus": int(np.sum(np.asarray(fr.count) >= 10)),
                "fragment_masses_g": [float(m) for m in fr.mass[: self.MAX_FRAGMENTS_LISTED]],
                "fragment_masses_listed": int(min(fr.n, self.MAX_FRAGMENTS_LISTED)),
                "mean_fragment_mass_g": float(fr.mass.mean()),

@@ -124,6 +124,7 @@ class Static(eqx.Module):
     break_criterion: str = eqx.field(static=True, default="none")
     smooth: bool = eqx.field(static=True, default=False)
     damage_volume: str = eqx.field(static=True, default="bond")  # "bond" or "particles" (rate law's dV)
+    contact_rest: str = eqx.field(static=True, default="spacing")  # or "at-damage"
     softening: str = eqx.field(static=True, default="connectivity")  # or "stress": force × (1 - D) again (CDM)
     damage_gate: str = eqx.field(static=True, default="flag")  # growth while flagged ("flag") or while T > Σ ("traction")
     gauge_fields: tuple = eqx.field(static=True, default=())
@@ -159,6 +160,7 @@ class State(eqx.Module):
     flag: jax.Array  # [N, K] damage initiation flag
     S: jax.Array  # [N, K] accumulated Cochran–Banner opening length (cm)
     t_break: jax.Array  # [N, K] time the bond broke (µs; +inf while it holds)
+    l_touch: jax.Array  # [N, K] bond length when it first took damage (cm; +inf before; contact.rest_length)
     ledger: Ledger
 
     @property

@@ -194,7 +194,10 @@ def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
     weight in every sum the correction matrix cancels it (the end particle's
     force — the bar's stress times its area — is unchanged); with
     ``softening = "stress"`` it is (1 − D) times the undamaged force (nominal
-    stress (1 − D) σ, continuum damage).  Exact ratios (round-off)."""
+    stress (1 − D) σ, continuum damage); with ``"reference"`` (the reference
+    correction) the force and the measured strain ``F − I`` are both (1 − D)
+    times the undamaged ones.  Exact ratios (round-off; F to the step's
+    displacement increment)."""
     from jaxsph.integrate import step
 
     def end_force(softening, D):
@@ -209,13 +212,20 @@ def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
         c = step(dataclasses.replace(sim.carry, state=st), sim.params, sim.geom, sim.static)
         c = c[0] if isinstance(c, tuple) else c
         dt = float(sim.params.dt)
-        return float(c.state.v[0, 0]) * float(sim.geom.mass[0]) / dt
+        mid = n // 2
+        return float(c.state.v[0, 0]) * float(sim.geom.mass[0]) / dt, float(c.state.F[mid, 0, 0])
 
-    f0 = end_force("connectivity", 0.0)
+    f0 = end_force("connectivity", 0.0)[0]
     assert abs(f0) > 0
     for D in (0.3, 0.75):
-        np.testing.assert_allclose(end_force("connectivity", D), f0, rtol=1e-10)
-        np.testing.assert_allclose(end_force("stress", D), (1 - D) * f0, rtol=1e-10)
+        np.testing.assert_allclose(end_force("connectivity", D)[0], f0, rtol=1e-10)
+        np.testing.assert_allclose(end_force("stress", D)[0], (1 - D) * f0, rtol=1e-10)
+        # reference correction: the force and the measured strain F - I both
+        # scale by (1 - D) (interior particle, uniform strain 1e-3)
+        f_ref, F_ref = end_force("reference", D)
+        np.testing.assert_allclose(f_ref, (1 - D) * f0, rtol=1e-10)
+        # (to 0.5 %: the end particles move in the step and the short bar has no true interior)
+        np.testing.assert_allclose(F_ref - 1.0, (1 - D) * 1e-3, rtol=5e-3)
 
 
 def test_traction_gate_needs_both_ends_above_spall_strength():

@@ -269,3 +269,54 @@ def test_strength_scatter_is_per_bond_and_seeded():
     assert abs(s[m].std() - 0.1) < 0.01
     np.testing.assert_array_equal(s, np.asarray(b.geom.strength_scale))
     assert np.all(np.asarray(c.geom.strength_scale) == 1.0)
+
+
+def test_contact_rest_length_at_damage():
+    """``contact.rest_length = at-damage``: a bonded pair that plastic flow
+    brought closer than a spacing before its bond took damage feels no
+    contact at that distance (its rest length is the length at damage), and
+    is pushed apart once it comes closer still; with the spacing as rest
+    length it is pushed apart at once."""
+    from jaxsph import contact
+
+    cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
+    dx = 0.01
+    X = np.array([[0.0], [dx]])
+    for rest_mode in ("spacing", "at-damage"):
+        sim = builder.assemble([Body("a", X, dx, 0)], (cu,), dim=1, damage="linear", contact_rest=rest_mode)
+        g, st = sim.geom, sim.state
+        clist = sim.carry.clist
+        for r, l_touch in ((0.97 * dx, 0.97 * dx), (0.95 * dx, 0.97 * dx)):
+            x = jnp.asarray([[0.0], [r]])
+            lt = jnp.full(st.D.shape, l_touch)
+            slot = jnp.clip(clist.slot, 0, None)
+            rest = None
+            if rest_mode == "at-damage":
+                rest = jnp.where(clist.slot >= 0, lt[jnp.arange(2)[:, None], slot], jnp.inf)
+            assert bool(jnp.any(clist.valid & (clist.slot >= 0)))  # the bonded pair is listed
+            active = jnp.where(clist.valid, 1.0, 0.0)  # as if its bond were broken
+            fs, _, _ = contact.contact_force(x, jnp.zeros_like(x), clist, active, g, sim.params, 1, rest=rest)
+            pushed = float(fs[1, 0]) > 0
+            expect = (rest_mode == "spacing") or r < l_touch
+            assert pushed == expect, (rest_mode, r)
+
+
+def test_ring_fragments_conserve_mass_momentum_energy():
+    """The expanding ring (2-D, 0.2 mm, to 10 µs): the fragments' masses sum
+    to the ring's mass; momentum is conserved to round-off; the energy balance
+    closes within 3 % (measured 1.3 %); it breaks into at least two pieces of
+    10 or more particles and does not pulverise (fewer large pieces than the
+    126 flaw bins; measured 5)."""
+    import jaxsph.api as api
+
+    cfg = api.config_for("ring", run__t_end=10.0)
+    res = api.simulate(cfg)
+    sim = res.sim
+    fr = fragments_of(sim)
+    np.testing.assert_allclose(fr.mass.sum(), float(np.sum(np.asarray(sim.geom.mass))), rtol=1e-12)
+    p0 = np.abs(res.momentum[0]).max()
+    scale = float(np.sum(np.asarray(sim.geom.mass))) * 200 * 1e-4  # M v0 (g cm/µs)
+    assert np.abs(res.momentum - res.momentum[0]).max() < 1e-10 * scale + 1e-12 * p0
+    assert np.abs(res.energy_balance).max() / res.initial_energy < 0.03
+    big = int(np.sum(fr.count >= 10))
+    assert 2 <= big < sim.meta["flaw_bins"]

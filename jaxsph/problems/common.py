@@ -37,6 +37,9 @@ CONTACT_SCHEMA = {
     "contact.stiffness": Key(1.0, "", "dimensionless", "multiplier on the impedance-matched contact spring", positive=True),
     "contact.q1": Key(1.5, "", "dimensionless", "contact damping, quadratic (as bulk viscosity)", nonnegative=True),
     "contact.q2": Key(0.06, "", "dimensionless", "contact damping, linear (as bulk viscosity)", nonnegative=True),
+    "contact.rest_length": Key("spacing", doc="contact distance of a pair that has (or had) a bond: the spacing, or "
+                               "the bond's length when it first took damage (at-damage)",
+                               choices=("spacing", "at-damage"), kind=str),
     "contact.skin": Key(0.5, "", "dimensionless", "Verlet skin in units of the largest spacing", positive=True),
 }
 
@@ -65,8 +68,9 @@ DAMAGE_SCHEMA = {
                          choices=("flag", "traction"), kind=str),
     "damage.softening": Key("connectivity", doc="what damage does to a bond's force: connectivity (weight 1 - D in "
                             "every sum; a uniformly damaged particle still carries its full stress) or stress (the "
-                            "force once more times 1 - D: nominal stress (1 - D) σ, continuum-damage softening)",
-                            choices=("connectivity", "stress"), kind=str),
+                            "force once more times 1 - D: nominal stress (1 - D) σ, continuum-damage softening) or reference (the "
+                            "reference correction: damage scales F - I, Ḟ and the force, no renormalisation)",
+                            choices=("connectivity", "stress", "reference"), kind=str),
     "damage.smooth": Key(False, doc="differentiable mode: smooth flag, power and contact switch-on (calibration)",
                          kind=bool),
     "damage.width": Key(0.02, "", "dimensionless", "relative width of the differentiable mode: flag over ±width·Σ, "
@@ -136,7 +140,7 @@ def builder_kwargs(res):
         dim=res["run.dim"], kernel=res["sph.kernel"], h_factor=res["sph.h_factor"], cfl=res["run.cfl"],
         q1=res["sph.q1"], q2=res["sph.q2"], hourglass=res["sph.hourglass"], contact=res["contact.enabled"],
         contact_stiffness=res["contact.stiffness"], contact_q1=res["contact.q1"], contact_q2=res["contact.q2"],
-        contact_skin=res["contact.skin"], correction=res["sph.correction"],
+        contact_skin=res["contact.skin"], contact_rest=res["contact.rest_length"], correction=res["sph.correction"],
         lock_transverse=res["sph.lock_transverse"], dtype=dtype, dt=res["run.dt"] or None,
         output_dt=res["run.output_dt"],
     )

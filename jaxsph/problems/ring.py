@@ -22,13 +22,40 @@ problem's default Σ is therefore 0.2 GPa, with a seeded flaw field
 0.5 mm of arc, so the flaws do not change with the spacing), growth gated
 by the present traction at both ends of a bond (``damage.growth =
 traction``: a crack's release arrests its neighbours) — a fracture-machinery
-test, not a copper calibration.  **Not working yet** (README, *Status*): the
-runs stop on a CFL violation at 3–6 µs.  The
-reference estimate is Grady & Kipp's stress-limited fragment size
+test, not a copper calibration.  Two further settings are what make it run
+(README, *Fracture*, measured there):
+
+- ``damage.softening = reference``: the reference correction for every
+  bond, so damage scales ``F − I``, ``Ḟ`` and the force alike.  With the
+  renormalised correction, a particle held by a few damaged bonds measured
+  the neck's opening as its own strain (J = 1.4, p = −28 GPa), and the
+  runs stopped on CFL violations at 3–6 µs.
+- ``contact.rest_length = at-damage``: a bonded pair's contact distance is
+  its length when the bond first took damage.  With the spacing, pairs that
+  plastic flow had already brought closer were pushed apart as their bonds
+  weakened: energy +78 % by 10 µs, against +1.3 % with this setting.
+
+Two reference estimates are written to ``summary.json``.
+
+*Mott* (N. F. Mott, Proc. R. Soc. A 189 (1947) 300; the form of D. E.
+Grady, *Fragmentation of Rings and Shells*, Springer 2006, ch. 2): a crack
+unloads the ring on each side over a length ``x(t)`` that it brings to rest
+relative to itself.  The momentum of that zone, ``ρ ε̇ x²/2``, grows at the
+rate of the flow stress ``Y`` acting at its edge, so ``x(t) = sqrt(2 Y t /
+(ρ ε̇))``.  Cracks keep nucleating for the time ``τ`` the hoop stress
+(hardening at ``dσ_θ/dt = (4/3) E_p ε̇`` in plane strain) takes to cross the
+flaws' scatter of Σ, ``τ = s Σ / ((4/3) E_p ε̇)``.  With ``Y = Σ``, the
+fragment length is ``≈ 2 x(τ)`` (``mott_fragment_size_mm``,
+``mott_fragments = 2πR / 2x``).  That prefactor is a convention, uncertain
+by about a factor of 2.
+
+*Grady–Kipp*, the stress-limited estimate for a brittle solid, is the
+fragment size
 ``s = 2 Σ / (ρ c ε̇)`` (time to load to Σ at ε̇, ``Σ/(ρ c² ε̇)``, times the
 two unloading waves from neighbouring cracks; Grady, J. Mech. Phys.
 Solids 36 (1988) 353; Kipp & Grady 1985), given as ``grady_fragments``
-``= 2π R / s`` in ``summary.json``.
+``= 2π R / s``.  It assumes elastic loading to Σ at the sound speed, which a
+plastic ring does not do; it is reported for reference (134 at the defaults).
 """
 
 from __future__ import annotations
@@ -71,6 +98,11 @@ SCHEMA["sph.spacing"] = Key(0.2, "mm", "length", "particle spacing", positive=Tr
 SCHEMA["damage.spall_strength"] = Key(0.2, "GPa", "stress", "bond traction at which damage starts (just above the "
                                       "ring's initial flow stress; see the problem docstring)", positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str)
+SCHEMA["damage.softening"] = Key("reference", doc="damage scales F - I, Ḟ and the force through the reference "
+                                 "correction (a particle held by a few damaged bonds does not measure the crack "
+                                 "opening as its own strain)", choices=("connectivity", "stress", "reference"), kind=str)
+SCHEMA["contact.rest_length"] = Key("at-damage", doc="contact distance of a bonded pair: its length when the bond "
+                                    "first took damage", choices=("spacing", "at-damage"), kind=str)
 SCHEMA["damage.growth"] = Key("traction", doc="damage grows only while the bond traction exceeds Σ (release from a "
                               "crack arrests its neighbours)", choices=("flag", "traction"), kind=str)
 
@@ -137,6 +169,15 @@ def build(res):
     c = float(np.sqrt(sim.geom.K_c[0] / sim.geom.rho_c[0]))
     rate = res["ring.velocity"] / R  # 1/µs
     s = 2.0 * res["damage.spall_strength"] / (rho * c * rate)  # cm
+    # Mott estimate (see the module docstring): fractures spread over the time
+    # τ the hardening hoop stress takes to cross the flaws' scatter of Σ; each
+    # unloads x(τ) = sqrt(2 Σ τ / (ρ ε̇)) on both sides
+    Ep = res["materials.ofhc_copper.Ep"]
+    sig = res["damage.spall_strength"]
+    tau = res["ring.flaw_scatter"] * sig / max(4.0 / 3.0 * Ep * rate, 1e-300)
+    x_mott = math.sqrt(2.0 * sig * tau / (rho * rate))
     sim.meta["summary_extra"] = dict(strain_rate_per_s=rate * 1e6, grady_fragment_size_mm=10 * s,
-                                     grady_fragments=2 * math.pi * R / s)
+                                     grady_fragments=2 * math.pi * R / s, mott_time_us=tau,
+                                     mott_fragment_size_mm=10 * 2 * x_mott,
+                                     mott_fragments=2 * math.pi * R / (2 * x_mott) if x_mott > 0 else None)
     return sim
