@@ -269,7 +269,8 @@ class RunWriter:
         ax.set_ylabel("longitudinal stress (GPa, compression +)")
         ax.set_title(f"jaxsph {res.sim.meta.get('problem', '')} — {res.sim.static.dim}-D")
         ax.grid(alpha=0.3)
-        ax.legend()
+        if ax.lines:  # a problem without stress gauges (ring) gets an empty frame, not a legend warning
+            ax.legend()
         fig.tight_layout()
         fig.savefig(os.path.join(self.dir, "gauges.png"), dpi=120)
         plt.close(fig)

@@ -304,9 +304,9 @@ def test_contact_rest_length_at_damage():
 def test_ring_fragments_conserve_mass_momentum_energy():
     """The expanding ring (2-D, 0.2 mm, to 10 µs): the fragments' masses sum
     to the ring's mass; momentum is conserved to round-off; the energy balance
-    closes within 3 % (measured 1.3 %); it breaks into at least two pieces of
+    closes within 3 % (measured 1.2 %); it breaks into at least two pieces of
     10 or more particles and does not pulverise (fewer large pieces than the
-    126 flaw bins; measured 5)."""
+    126 flaw bins; measured 12)."""
     import jaxsph.api as api
 
     cfg = api.config_for("ring", run__t_end=10.0)

@@ -35,6 +35,13 @@ test, not a copper calibration.  Two further settings are what make it run
   plastic flow had already brought closer were pushed apart as their bonds
   weakened: energy +78 % by 10 µs, against +1.3 % with this setting.
 
+- ``damage.d_crit = 0.0007 cm`` (a tenth of the Panov value): a flagged
+  bond then fails within about 0.1 µs instead of lingering partly damaged.
+  Measured at 20 µs, energy balance at 0.2 / 0.1 / 0.05 mm: 3.3 / 1.4 /
+  3.7 % with 0.0007 cm, against 1.9 / 13.9 / > 54 % with 0.007 cm, whose
+  slowly failing bonds leave weakly held particles that rattle (p from −11
+  to +5 GPa, 1.1 % more kinetic energy than the ring started with).
+
 Two reference estimates are written to ``summary.json``.
 
 *Mott* (N. F. Mott, Proc. R. Soc. A 189 (1947) 300; the form of D. E.
@@ -97,6 +104,9 @@ SCHEMA["run.output_dt"] = Key(0.05, "us", "time", "interval between recorded out
 SCHEMA["sph.spacing"] = Key(0.2, "mm", "length", "particle spacing", positive=True)
 SCHEMA["damage.spall_strength"] = Key(0.2, "GPa", "stress", "bond traction at which damage starts (just above the "
                                       "ring's initial flow stress; see the problem docstring)", positive=True)
+SCHEMA["damage.d_crit"] = Key(0.0007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner); a "
+                              "tenth of the Panov value, so flagged bonds fail promptly (see the problem docstring)",
+                              positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str)
 SCHEMA["damage.softening"] = Key("reference", doc="damage scales F - I, Ḟ and the force through the reference "
                                  "correction (a particle held by a few damaged bonds does not measure the crack "
