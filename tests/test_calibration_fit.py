@@ -142,3 +142,12 @@ def test_bad_trace_is_refused_by_the_command(tmp_path, capsys, content, needle):
     assert fit_spall.main(["--trace", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and needle in err, err
+
+
+def test_bad_window_is_refused_by_the_command(tmp_path, capsys):
+    """A window end that is not after the arrival is refused before any run."""
+    p = tmp_path / "ok.csv"
+    write_trace_csv(str(p), np.arange(20) * 0.01, np.linspace(0.0, 1.0, 20), {"SYNTHETIC": "test"})
+    assert fit_spall.main(["--trace", str(p), "--window-after", "-1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "window-after" in err, err
