@@ -10,7 +10,7 @@ were quadratic around the truth::
 
     python benchmarks/twin_bias.py --fit 0.05 --gen 0.025 [--width 0.02] [--after 2.9,3.3,3.9]
 
-``--width 0`` is the hard model.  About 10 forward runs (seconds each in 1-D).
+``--width 0`` is the hard model; ``--softening`` sets ``damage.softening`` of both.  About 10 forward runs (seconds each in 1-D).
 """
 
 import argparse
@@ -27,12 +27,14 @@ from jaxsph import api  # noqa: E402
 TRUTH = (1.2, 0.007)
 
 
-def trace(spacing_mm, sigma, d_crit, width=0.0):
+def trace(spacing_mm, sigma, d_crit, width=0.0, softening=None):
     cfg = api.config_for("panov", dim=1)
     kv = [("damage.spall_strength", f"{sigma} GPa"), ("damage.d_crit", f"{d_crit} cm"),
           ("sph.spacing", f"{spacing_mm} mm"), ("run.output_dt", "0.002 us"), ("run.t_end", "8.0 us")]
     if width:
         kv += [("damage.smooth", True), ("damage.width", width)]
+    if softening:
+        kv += [("damage.softening", softening)]
     for k, v in kv:
         cfg = api.set_config(cfg, k, v)
     r = api.simulate(cfg)
@@ -45,17 +47,19 @@ def main(argv=None):
     ap.add_argument("--gen", type=float, default=0.025, help="generator spacing (mm), hard model")
     ap.add_argument("--width", type=float, default=0.02, help="fit model width (0 = hard)")
     ap.add_argument("--after", default="2.9,3.3,3.9", help="window ends after the arrival (µs)")
+    ap.add_argument("--softening", default=None, help="damage.softening of both runs (default: the problem's)")
     ap.add_argument("--offset", type=float, default=0.3, help="the generator's time offset (µs)")
     a = ap.parse_args(argv)
     s0, d0 = TRUTH
-    t, yg = trace(a.gen, s0, d0)
-    _, y0 = trace(a.fit, s0, d0, a.width)
+    sf = a.softening
+    t, yg = trace(a.gen, s0, d0, 0.0, sf)
+    _, y0 = trace(a.fit, s0, d0, a.width, sf)
     h = 0.05
-    cS = (trace(a.fit, s0 * (1 + h), d0, a.width)[1] - trace(a.fit, s0 * (1 - h), d0, a.width)[1]) / (2 * h)
-    cD = (trace(a.fit, s0, d0 * (1 + h), a.width)[1] - trace(a.fit, s0, d0 * (1 - h), a.width)[1]) / (2 * h)
+    cS = (trace(a.fit, s0 * (1 + h), d0, a.width, sf)[1] - trace(a.fit, s0 * (1 - h), d0, a.width, sf)[1]) / (2 * h)
+    cD = (trace(a.fit, s0, d0 * (1 + h), a.width, sf)[1] - trace(a.fit, s0, d0 * (1 - h), a.width, sf)[1]) / (2 * h)
     cT = np.gradient(y0, t)
     sig = 0.02 * yg.max()  # the shipped trace's noise
-    print(f"fit {a.fit} mm (width {a.width}) against hard {a.gen} mm, truth Σ = {s0} GPa, D_crit = {d0} cm")
+    print(f"fit {a.fit} mm (width {a.width}, softening {sf or 'default'}) against hard {a.gen} mm, truth Σ = {s0} GPa, D_crit = {d0} cm")
     for after in (float(x) for x in a.after.split(",")):
         w0, w1 = (float(w) + a.offset for w in default_window(t - a.offset, yg, after_us=after))
         sel = (t >= w0) & (t <= w1)

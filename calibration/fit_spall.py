@@ -329,7 +329,7 @@ def _plots(out, problem, res0_y, fit_y, shift0, shift, land):
 
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
             spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
-            t_split=3.5, damage_model="cochran-banner", window_after=None, log=print):
+            t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
     """The whole command: load, fit, uncertainty, landscape, plots, fit.json."""
     t_start = time.perf_counter()
     tr = load_trace(trace_path, column=column)
@@ -344,6 +344,8 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         cfg = api.set_config(cfg, "damage.area", "interaction")
     if width is not None:
         cfg = api.set_config(cfg, "damage.width", width)
+    if softening is not None:
+        cfg = api.set_config(cfg, "damage.softening", softening)
     window = default_window(tr.time_us, tr.stress_GPa,
                             **({} if window_after is None else {"after_us": window_after}))
     t_end = float(window[1]) + BOUNDS["t_shift"][1] + 0.1
@@ -404,6 +406,8 @@ def main(argv=None):
     ap.add_argument("--damage", default="cochran-banner", help="damage law of the model (default cochran-banner)")
     ap.add_argument("--width", type=float, default=None,
                     help="relative width of the differentiable mode (default: damage.width = 0.02)")
+    ap.add_argument("--softening", default=None, choices=("connectivity", "stress", "reference"),
+                    help="damage.softening of the model (default: the Panov problem's)")
     ap.add_argument("--window-after", type=float, default=None,
                     help="window end after the measured arrival, µs (default: calibration.loss.default_window)")
     ap.add_argument("--landscape", type=int, default=8, help="landscape grid size n (n × n; 0 = none)")
@@ -417,7 +421,7 @@ def main(argv=None):
         run_fit(a.trace, a.out, dim=a.dim, params=[p.strip() for p in a.params.split(",") if p.strip()],
                 init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
                 landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
-                window_after=a.window_after)
+                window_after=a.window_after, softening=a.softening)
     except (TraceError, CalibrationError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -32,8 +32,8 @@ DEFAULTS = dict(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2
 
 
 def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010, spacing=0.025, dt_sample=0.002,
-             t_end=8.0, model="cochran-banner"):
-    """Return ``(t_us, stress_GPa, header)``."""
+             t_end=8.0, model="cochran-banner", softening=None):
+    """Return ``(t_us, stress_GPa, header)`` (``softening``: ``damage.softening``, default the problem's)."""
     cfg = api.config_for("panov", dim=1)
     for k, v in (("damage.model", model), ("damage.spall_strength", f"{spall_strength} GPa"),
                  ("damage.d_crit", f"{d_crit} cm"), ("sph.spacing", f"{spacing} mm"),
@@ -41,6 +41,8 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
         cfg = api.set_config(cfg, k, v)
     if model == "cochran-banner-thesis":
         cfg = api.set_config(cfg, "damage.area", "interaction")
+    if softening is not None:
+        cfg = api.set_config(cfg, "damage.softening", softening)
     res = api.simulate(cfg)
     y = res.gauge_GPa("pmma_3")
     rng = np.random.default_rng(seed)
@@ -51,7 +53,8 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
     header = {
         "SYNTHETIC": "jaxsph-generated trace for tests and demos; NOT the Panov (2006) measurement",
         "generator": "python -m calibration.make_synthetic",
-        "damage_model": model, "spall_strength": f"{spall_strength} GPa", "d_crit": f"{d_crit} cm",
+        "damage_model": model, **({} if softening is None else {"damage_softening": softening}),
+        "spall_strength": f"{spall_strength} GPa", "d_crit": f"{d_crit} cm",
         "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{sig:.6g} GPa ({noise:.3g} of peak)",
         "seed": seed, "model_spacing": f"{spacing} mm", "model_dim": 1, "sampling": f"{dt_sample} us",
         "gauge": "pmma_3 (3rd PMMA layer), longitudinal stress, compression positive",
@@ -65,9 +68,10 @@ def main(argv=None):
     for k, v in DEFAULTS.items():
         ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
     ap.add_argument("--model", default="cochran-banner")
+    ap.add_argument("--softening", default=None, help="damage.softening of the generator (default: the problem's)")
     a = ap.parse_args(argv)
     kw = {k: getattr(a, k) for k in DEFAULTS}
-    t, y, h = generate(model=a.model, **kw)
+    t, y, h = generate(model=a.model, softening=a.softening, **kw)
     write_trace_csv(a.out, t, y, h)
     print(f"wrote {a.out}: {len(t)} samples, peak {y.max():.3f} GPa (SYNTHETIC)")
     return 0

@@ -151,3 +151,18 @@ def test_bad_window_is_refused_by_the_command(tmp_path, capsys):
     assert fit_spall.main(["--trace", str(p), "--window-after", "-1", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and "window-after" in err, err
+
+
+def test_synthetic_generator_records_and_applies_its_softening():
+    """``make_synthetic --softening``: the header names it and the trace is
+    the run with it (the pull-back of a reference-softening run differs from
+    the default's; measured at 0.025 mm: minimum 0.651 against 0.575 GPa)."""
+    from calibration.make_synthetic import generate
+    kw = dict(spacing=0.25, noise=0.0, dt_sample=0.01)
+    t, y, h = generate(**kw)
+    t2, y2, h2 = generate(softening="reference", **kw)
+    assert "damage_softening" not in h and h2["damage_softening"] == "reference"
+    np.testing.assert_array_equal(t, t2)
+    late = t > 4.0  # measured time: after the spall signal reaches the gauge
+    assert np.max(np.abs(y2[late] - y[late])) > 0.01 * np.max(y)
+    np.testing.assert_allclose(y2[t < 2.0], y[t < 2.0], atol=1e-12)  # the pulse before any damage
