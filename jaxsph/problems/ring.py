@@ -36,7 +36,9 @@ test, not a copper calibration.  Two further settings are what make it run
   weakened: energy +78 % by 10 µs, against +1.3 % with this setting.
 
 - ``damage.d_crit = 0.0007 cm`` (a tenth of the Panov value): a flagged
-  bond then fails within about 0.1 µs instead of lingering partly damaged.
+  bond then fails in about 0.2 µs instead of about 2 µs (estimated from the
+  rate law at the bond-opening rate ``ε̇ ℓ``), instead of lingering partly
+  damaged.
   Measured at 20 µs, energy balance at 0.2 / 0.1 / 0.05 mm: 3.3 / 1.4 /
   3.7 % with 0.0007 cm, against 1.9 / 13.9 / > 54 % with 0.007 cm, whose
   slowly failing bonds leave weakly held particles that rattle (p from −11
