@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["active_pairs", "contact_force", "wall_force"]
+__all__ = ["active_pairs", "contact_force", "pair_bond_values", "wall_force"]
 
 
 def active_pairs(clist, broken, damage=None):
@@ -42,13 +42,18 @@ def active_pairs(clist, broken, damage=None):
     to the bond's loss (without it, weakly held particles of a damaged zone
     can pair up and cross each other through the TL-SPH zero-energy mode —
     measured in 1-D Panov at 2× resolution)."""
-    n = clist.idx.shape[0]
-    slot = jnp.clip(clist.slot, 0, None)
-    b = broken[jnp.arange(n)[:, None], slot]
-    w = b.astype(clist.x_build.dtype)
+    w = pair_bond_values(clist, broken).astype(clist.x_build.dtype)
     if damage is not None:
-        w = jnp.maximum(w, damage[jnp.arange(n)[:, None], slot])
+        w = jnp.maximum(w, pair_bond_values(clist, damage))
     return jnp.where(clist.valid, jnp.where(clist.slot < 0, 1.0, w), 0.0)
+
+
+def pair_bond_values(clist, a, fill=None):
+    """``[N, C]``: the value of the per-bond array ``a [N, K]`` for each listed
+    pair's bond slot; ``fill`` (if given) for pairs that share no bond."""
+    n = clist.idx.shape[0]
+    v = a[jnp.arange(n)[:, None], jnp.clip(clist.slot, 0, None)]
+    return v if fill is None else jnp.where(clist.slot >= 0, v, fill)
 
 
 def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_width=None, rest=None):

@@ -154,11 +154,17 @@ def bond_traction(sigma, sigma_e, nvec, nbr, mode: str, ends: bool = False):
 
 
 def update(state, geom, params, static, x_ext, x, J=None):
-    """Return ``(D, flag, S)`` for the next step (unchanged when damage is off).
-    ``J`` = det F of the state, if the caller has it already."""
+    """Return ``(D, flag, S, l_touch)`` for the next step (unchanged when
+    damage is off).  ``J`` = det F of the state, if the caller has it already.
+
+    ``l_touch`` (``contact.rest_length = at-damage``): a bond's length at the
+    step it first took damage, the contact rest length of its pair, so a pair
+    that plastic flow had already brought closer than a spacing is not pushed
+    apart as its bond weakens (measured in the expanding ring: energy +78 %
+    with the spacing as rest length, +2.8 % without contact)."""
     st = state
     if static.damage == "none":
-        return st.D, st.flag, st.S
+        return st.D, st.flag, st.S, st.l_touch
     dp = params.damage
     dt = params.dt
     mask = geom.mask
@@ -245,7 +251,11 @@ def update(state, geom, params, static, x_ext, x, J=None):
     D = _break_criteria(D, geom, static, nvec, params)
     # both copies of a bond end the step equal (max over the pair)
     pair = lambda a: jnp.maximum(a, a[geom.partner_row, geom.partner_slot]) * fm  # noqa: E731
-    return pair(D), pair(flag), pair(S)
+    D = pair(D)
+    l_touch = st.l_touch
+    if static.contact_rest == "at-damage":
+        l_touch = jnp.where((D > 0) & ~jnp.isfinite(l_touch) & mask, l, l_touch)
+    return D, pair(flag), pair(S), l_touch
 
 
 def _break_criteria(D, geom, static, nvec, params):

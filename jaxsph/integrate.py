@@ -102,20 +102,6 @@ def _material_moduli(params, static, state, J):
     return _per_body(static, f, J, state.E, state.p, state.eps_p)
 
 
-def _touch_length(st, D_new, xe, x, geom, static):
-    """Contact rest length of a bonded pair (``contact.rest_length =
-    at-damage``): the bond's length at the step it first took damage, so a
-    pair that plastic flow had already brought closer than a spacing is not
-    pushed apart as its bond weakens (measured in the expanding ring: energy
-    +78 % with the spacing as rest length, +2.8 % without contact)."""
-    if static.contact_rest != "at-damage":
-        return st.l_touch
-    xij = xe[geom.nbr] - x[:, None, :]
-    l = jnp.sqrt(jnp.sum(xij**2, -1))
-    first = (D_new > 0) & ~jnp.isfinite(st.l_touch) & geom.mask
-    return jnp.where(first, l, st.l_touch)
-
-
 def step(carry: Carry, params, geom, static) -> Carry:
     """Advance one time step (pure)."""
     st = carry.state
@@ -200,11 +186,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
         )
         active = _contact.active_pairs(clist, broken | ~geom.mask,
                                         None if static.damage == "none" else st.D)
-        rest = None
-        if static.contact_rest == "at-damage":
-            slot = jnp.clip(clist.slot, 0, None)
-            lt = st.l_touch[jnp.arange(n)[:, None], slot]
-            rest = jnp.where(clist.slot >= 0, lt, jnp.inf)
+        rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if static.contact_rest == "at-damage" else None
         fs, fd, pe_c = _contact.contact_force(xe, ve, clist, active, geom, params, dim,
                                               params.damage.width if static.smooth else None, rest=rest)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
@@ -248,7 +230,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
     J_mid = 0.5 * (J + J_new)
 
     # ---- 5. damage (previous step's fields) -------------------------------
-    D_new, flag_new, S_new = _damage.update(st, geom, params, static, xe, x, J)
+    D_new, flag_new, S_new, l_touch_new = _damage.update(st, geom, params, static, xe, x, J)
 
     # ---- 6. constitutive ----------------------------------------------------
     s_rot = st.s + dt * (jnp.einsum("nab,nbc->nac", wr, st.s) - jnp.einsum("nab,nbc->nac", st.s, wr))
@@ -286,7 +268,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
         t=st.t + dt, u=u_new, v=v_new, s=s_new, p=p_new, q=q_new, E=E_new, eps_p=ep_new,
         F=F_new, d=dr, D=D_new, flag=flag_new, S=S_new,
         t_break=jnp.where((D_new >= 1.0) & ~broken, st.t + dt, st.t_break), ledger=ledger,
-        l_touch=_touch_length(st, D_new, xe, x, geom, static),
+        l_touch=l_touch_new,
     )
 
     # ---- checks -----------------------------------------------------------

@@ -29,7 +29,7 @@ def _loaded(sim, p, trd, D=0.0, S=0.0, flag=0.0):
 
 def _update(sim, st):
     x = sim.geom.X + st.u
-    return damage.update(st, sim.geom, sim.params, sim.static, extended_positions(x, sim.geom), x)
+    return damage.update(st, sim.geom, sim.params, sim.static, extended_positions(x, sim.geom), x)[:3]
 
 
 def test_flag_only_above_spall_strength():

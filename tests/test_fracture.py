@@ -289,10 +289,7 @@ def test_contact_rest_length_at_damage():
         for r, l_touch in ((0.97 * dx, 0.97 * dx), (0.95 * dx, 0.97 * dx)):
             x = jnp.asarray([[0.0], [r]])
             lt = jnp.full(st.D.shape, l_touch)
-            slot = jnp.clip(clist.slot, 0, None)
-            rest = None
-            if rest_mode == "at-damage":
-                rest = jnp.where(clist.slot >= 0, lt[jnp.arange(2)[:, None], slot], jnp.inf)
+            rest = contact.pair_bond_values(clist, lt, jnp.inf) if rest_mode == "at-damage" else None
             assert bool(jnp.any(clist.valid & (clist.slot >= 0)))  # the bonded pair is listed
             active = jnp.where(clist.valid, 1.0, 0.0)  # as if its bond were broken
             fs, _, _ = contact.contact_force(x, jnp.zeros_like(x), clist, active, g, sim.params, 1, rest=rest)

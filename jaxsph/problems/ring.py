@@ -22,8 +22,8 @@ problem's default Σ is therefore 0.2 GPa, with a seeded flaw field
 0.5 mm of arc, so the flaws do not change with the spacing), growth gated
 by the present traction at both ends of a bond (``damage.growth =
 traction``: a crack's release arrests its neighbours) — a fracture-machinery
-test, not a copper calibration.  Two further settings are what make it run
-(README, *Fracture*, measured there):
+test, not a copper calibration.  Three further settings are what make it
+run (README, *Fracture*, measured there):
 
 - ``damage.softening = reference``: the reference correction for every
   bond, so damage scales ``F − I``, ``Ḟ`` and the force alike.  With the
@@ -34,7 +34,6 @@ test, not a copper calibration.  Two further settings are what make it run
   its length when the bond first took damage.  With the spacing, pairs that
   plastic flow had already brought closer were pushed apart as their bonds
   weakened: energy +78 % by 10 µs, against +1.3 % with this setting.
-
 - ``damage.d_crit = 0.0007 cm`` (a tenth of the Panov value): a flagged
   bond then fails in about 0.2 µs instead of about 2 µs (estimated from the
   rate law at the bond-opening rate ``ε̇ ℓ``), instead of lingering partly
