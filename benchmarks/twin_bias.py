@@ -68,6 +68,16 @@ def main(argv=None):
         d = -np.linalg.lstsq(J, r, rcond=None)[0]
         cov = sig**2 * np.linalg.inv(J.T @ J)
         corr = cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])
+        # the misfit at the truth once the best shift is taken out, against what a 5 % change of
+        # Σ or D_crit does to the trace (each with the shift taken out too): information budget
+        def perp(a):
+            return a - J[:, 2] * (J[:, 2] @ a) / (J[:, 2] @ J[:, 2])
+
+        def rms(a):
+            return float(np.sqrt(np.mean(a**2)))
+
+        print(f"  window end {after:.1f} us: RMS misfit at the truth after the best shift {rms(perp(r)):.4f} GPa;"
+              f" RMS change from +5 % Sigma {rms(perp(0.05 * J[:, 0])):.4f}, from +5 % D_crit {rms(perp(0.05 * J[:, 1])):.4f} GPa")
         print(f"  window end {after:.1f} us after arrival: dSigma {100 * d[0]:+6.1f} %  dD_crit {100 * d[1]:+6.1f} %"
               f"  dshift {1000 * d[2]:+5.1f} ns  RMS misfit at truth {np.sqrt(np.mean(r**2)):.4f} GPa"
               f"  (2 %-noise s.e. {100 * np.sqrt(cov[0, 0]):.1f} / {100 * np.sqrt(cov[1, 1]):.1f} %, corr {corr:+.2f})")

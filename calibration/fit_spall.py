@@ -38,7 +38,7 @@ import optax  # noqa: E402
 
 from jaxsph import api  # noqa: E402
 
-from .loss import default_window, trace_loss, trace_residuals  # noqa: E402
+from .loss import arrival_time, default_window, trace_loss, trace_residuals  # noqa: E402
 from .model import PARAM_PATHS, CalibrationError, SpallModel  # noqa: E402
 from .traces import TraceError, load_trace  # noqa: E402
 from .uncertainty import laplace  # noqa: E402
@@ -327,12 +327,31 @@ def _plots(out, problem, res0_y, fit_y, shift0, shift, land):
         plt.close(fig)
 
 
+def initial_shift(t_model, y_model, t_meas, y_meas, frac=0.2):
+    """Start value of ``t_shift`` (µs): the shift that puts the model's arrival
+    on the measured one, both taken where the stress first reaches ``frac`` of
+    the measured peak (:func:`calibration.loss.arrival_time`).  The arrival
+    comes before ``t_split`` and does not depend on Σ or D_crit, so this is
+    data, not a guess; a shift of 0 instead leaves the rise hundreds of ns
+    apart and the first steps of a fit then move Σ and D_crit to make up
+    for it (measured: LM to Σ = 0.2 GPa, its bound, in 3 iterations).
+    Returns ``(shift or None, description)``."""
+    level = frac * float(np.max(y_meas))
+    ta_model, ta_meas = arrival_time(t_model, y_model, level), arrival_time(t_meas, y_meas, level)
+    if ta_model is None or ta_meas is None:
+        return None, "default (no arrival in the model before t_split or in the trace)"
+    lo, hi = BOUNDS["t_shift"]
+    shift = float(np.clip(ta_model - ta_meas, lo + 1e-3, hi - 1e-3))
+    return shift, f"arrival-aligned (model {ta_model:.4f} us, measured {ta_meas:.4f} us)"
+
+
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
             spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
             t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
     """The whole command: load, fit, uncertainty, landscape, plots, fit.json."""
     t_start = time.perf_counter()
     tr = load_trace(trace_path, column=column)
+    shift_given = "t_shift" in (init or {})
     init = {**DEFAULT_INIT, **(init or {})}
     if window_after is not None and not (0.0 < window_after < 20.0):
         raise ValueError(f"--window-after = {window_after} us: expected a time after the arrival in (0, 20) us")
@@ -350,6 +369,12 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
                             **({} if window_after is None else {"after_us": window_after}))
     t_end = float(window[1]) + BOUNDS["t_shift"][1] + 0.1
     model = SpallModel(cfg, t_split=t_split, t_end=t_end)
+    shift_init = "given"
+    if not shift_given and "t_shift" in params:
+        shift, shift_init = initial_shift(model.t_pre, model.y_pre, tr.time_us, tr.stress_GPa)
+        if shift is not None:
+            init["t_shift"] = shift
+        log(f"initial t_shift = {init['t_shift']:.4f} us: {shift_init}")
     fixed = {k: init[k] for k in ("spall_strength", "d_crit", "t_shift") if k not in params}
     problem = Fit(model, tr.time_us, tr.stress_GPa, params, fixed=fixed, window=window)
     log(f"fitting {', '.join(params)} to {tr.source} ({len(tr.time_us)} samples, window "
@@ -372,6 +397,7 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         "forward_evaluations": problem.n_forward, "gradient_evaluations": problem.n_grad,
         "wall_s": round(time.perf_counter() - t_start, 2), "fit_wall_s": round(res["wall_s"], 2),
         "initial": {k: {"value": init[k], "unit": UNITS[k]} for k in names},
+        "initial_t_shift": shift_init,
         "fitted": {k: {"value": th[k], "unit": UNITS[k],
                        "stderr": float(unc["stderr"][i])} for i, k in enumerate(names)},
         "fixed": {k: {"value": v, "unit": UNITS[k]} for k, v in fixed.items()},
@@ -399,7 +425,8 @@ def main(argv=None):
     ap.add_argument("--column", default=None, help="gauge column of a jaxsph gauges.csv / result.h5")
     ap.add_argument("--dim", type=int, default=1, choices=(1, 2, 3))
     ap.add_argument("--params", default="spall_strength,d_crit,t_shift")
-    ap.add_argument("--init", default="", help="e.g. spall_strength=0.8,d_crit=0.012,t_shift=0")
+    ap.add_argument("--init", default="", help="e.g. spall_strength=0.8,d_crit=0.012,t_shift=0 (default: Σ 0.8 GPa, "
+                    "D_crit 0.012 cm, the shift from the arrival)")
     ap.add_argument("--spacing", type=float, default=0.05, help="model particle spacing (mm)")
     ap.add_argument("--optimizer", default="lbfgs", choices=("lbfgs", "adam", "lm"))
     ap.add_argument("--max-iter", type=int, default=30)

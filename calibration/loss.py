@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["cubic_hermite", "default_window", "trace_loss", "trace_residuals"]
+__all__ = ["arrival_time", "cubic_hermite", "default_window", "trace_loss", "trace_residuals"]
 
 _UNIFORM_RTOL = 1e-3  # gauges.csv writes time with 6 decimals (1e-6 µs)
 
@@ -93,6 +93,19 @@ def _hermite(t_query, t_grid, y):
     h01 = -2.0 * s3 + 3.0 * s2
     h11 = s3 - s2
     return h00 * y[k] + h10 * m[k] + h01 * y[k + 1] + h11 * m[k + 1]
+
+
+def arrival_time(t, y, level):
+    """First time ``y`` reaches ``level`` (linear between samples), or None if it never does."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    hit = np.nonzero(y >= level)[0]
+    if len(hit) == 0:
+        return None
+    k = int(hit[0])
+    if k == 0:
+        return float(t[0])
+    return float(t[k - 1] + (level - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]))
 
 
 def default_window(t_meas, y_meas, *, frac=0.2, before_us=0.5, after_us=2.9):

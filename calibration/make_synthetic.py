@@ -32,8 +32,9 @@ DEFAULTS = dict(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2
 
 
 def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010, spacing=0.025, dt_sample=0.002,
-             t_end=8.0, model="cochran-banner", softening=None):
-    """Return ``(t_us, stress_GPa, header)`` (``softening``: ``damage.softening``, default the problem's)."""
+             t_end=8.0, model="cochran-banner", softening=None, width=None):
+    """Return ``(t_us, stress_GPa, header)`` (``softening``: ``damage.softening``, default the problem's;
+    ``width``: generate with the differentiable model of that width instead of the hard one)."""
     cfg = api.config_for("panov", dim=1)
     for k, v in (("damage.model", model), ("damage.spall_strength", f"{spall_strength} GPa"),
                  ("damage.d_crit", f"{d_crit} cm"), ("sph.spacing", f"{spacing} mm"),
@@ -43,6 +44,9 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
         cfg = api.set_config(cfg, "damage.area", "interaction")
     if softening is not None:
         cfg = api.set_config(cfg, "damage.softening", softening)
+    if width is not None:
+        cfg = api.set_config(cfg, "damage.smooth", True)
+        cfg = api.set_config(cfg, "damage.width", width)
     res = api.simulate(cfg)
     y = res.gauge_GPa("pmma_3")
     rng = np.random.default_rng(seed)
@@ -54,6 +58,7 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
         "SYNTHETIC": "jaxsph-generated trace for tests and demos; NOT the Panov (2006) measurement",
         "generator": "python -m calibration.make_synthetic",
         "damage_model": model, **({} if softening is None else {"damage_softening": softening}),
+        "damage_mode": "hard" if width is None else f"differentiable, width {width}",
         "spall_strength": f"{spall_strength} GPa", "d_crit": f"{d_crit} cm",
         "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{sig:.6g} GPa ({noise:.3g} of peak)",
         "seed": seed, "model_spacing": f"{spacing} mm", "model_dim": 1, "sampling": f"{dt_sample} us",
@@ -69,9 +74,13 @@ def main(argv=None):
         ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
     ap.add_argument("--model", default="cochran-banner")
     ap.add_argument("--softening", default=None, help="damage.softening of the generator (default: the problem's)")
+    ap.add_argument("--width", type=float, default=None,
+                    help="generate with the differentiable model of this width (default: the hard model)")
     a = ap.parse_args(argv)
+    if a.width is not None and not a.width > 0:
+        ap.error(f"--width = {a.width}: expected a positive relative width")
     kw = {k: getattr(a, k) for k in DEFAULTS}
-    t, y, h = generate(model=a.model, softening=a.softening, **kw)
+    t, y, h = generate(model=a.model, softening=a.softening, width=a.width, **kw)
     write_trace_csv(a.out, t, y, h)
     print(f"wrote {a.out}: {len(t)} samples, peak {y.max():.3f} GPa (SYNTHETIC)")
     return 0

@@ -104,8 +104,22 @@ def twin(tmp_path_factory):
     t, y, h = generate(spacing=0.05, t_end=7.0)
     write_trace_csv(d / "trace.csv", t, y, h)
     out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
-                            log=lambda *a: None)
+                            init={"t_shift": 0.0}, log=lambda *a: None)
     return d, out
+
+
+def test_initial_shift_aligns_the_arrivals():
+    """The start shift puts the model's 20 %-of-peak arrival on the measured
+    one: for a piecewise-linear rise, which linear interpolation reproduces
+    exactly, the measured trace being the model's 0.3 µs earlier, it is
+    0.3 µs to round-off."""
+    t = np.linspace(0.0, 5.0, 2501)
+    model = np.clip((t - 3.1) / 0.05, 0.0, 1.0)  # rise from 3.1 to 3.15 µs
+    t_meas = np.linspace(0.0, 4.0, 1001)
+    meas = np.clip((t_meas + 0.3 - 3.1) / 0.05, 0.0, 1.0)
+    shift, how = fit_spall.initial_shift(t, model, t_meas, meas)
+    assert shift == pytest.approx(0.3, abs=1e-9) and how.startswith("arrival-aligned")
+    assert fit_spall.initial_shift(t, 0.0 * model, t_meas, meas)[0] is None  # no arrival in the model
 
 
 def test_twin_fit_writes_outputs_and_finds_the_shift(twin):
@@ -166,3 +180,20 @@ def test_synthetic_generator_records_and_applies_its_softening():
     late = t > 4.0  # measured time: after the spall signal reaches the gauge
     assert np.max(np.abs(y2[late] - y[late])) > 0.01 * np.max(y)
     np.testing.assert_allclose(y2[t < 2.0], y[t < 2.0], atol=1e-12)  # the pulse before any damage
+
+
+def test_synthetic_generator_records_and_applies_its_width():
+    """``make_synthetic --width``: the header says which damage mode made the
+    trace, and the differentiable generator differs from the hard one only
+    once damage has started (before it, the same run to round-off)."""
+    from calibration.make_synthetic import generate
+    kw = dict(spacing=0.25, noise=0.0, dt_sample=0.01)
+    t, y, h = generate(**kw)
+    t2, y2, h2 = generate(width=0.02, **kw)
+    assert h["damage_mode"] == "hard" and h2["damage_mode"] == "differentiable, width 0.02"
+    late = t > 4.0
+    assert np.max(np.abs(y2[late] - y[late])) > 1e-4 * np.max(y)
+    np.testing.assert_allclose(y2[t < 2.0], y[t < 2.0], atol=1e-12)
+    with pytest.raises(SystemExit):
+        import calibration.make_synthetic as ms
+        ms.main(["--out", "unused.csv", "--width", "0"])
