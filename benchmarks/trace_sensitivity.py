@@ -34,10 +34,16 @@ def main(argv=None):
     ap.add_argument("--gen", type=float, default=None, help="finer spacing for the resolution error (default spacing/2)")
     ap.add_argument("--width", type=float, default=0.0, help="differentiable-mode width (0 = hard model)")
     ap.add_argument("--softening", default=None, help="damage.softening (default: the problem's)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="further config settings of both models, e.g. damage.growth=traction")
     a = ap.parse_args(argv)
+    ex = []
+    for kv in a.set:
+        k, v = kv.split("=", 1)
+        ex.append((k, float(v) if v.replace(".", "", 1).isdigit() else v))
     s0, d0 = TRUTH
     gen = a.gen or a.spacing / 2
-    t, y0 = trace(a.spacing, s0, d0, a.width, a.softening)
+    t, y0 = trace(a.spacing, s0, d0, a.width, a.softening, ex)
     ta = arrival_time(t, y0, 0.2 * y0.max())
     spall = (t >= ta + 1.5) & (t <= ta + 2.9)
     whole = (t >= ta - 0.5) & (t <= ta + 2.9)
@@ -46,14 +52,14 @@ def main(argv=None):
         return float(np.sqrt(np.mean(d[sel] ** 2)))
 
     mode = "hard" if not a.width else f"width {a.width}"
-    print(f"1-D Panov, {a.spacing} mm, {mode}, softening {a.softening or 'default'}; RMS change of pmma_3 over "
+    print(f"1-D Panov, {a.spacing} mm, {mode}, softening {a.softening or 'default'} {a.set or ''}; RMS change of pmma_3 over "
           f"{ta + 1.5:.2f}-{ta + 2.9:.2f} us (GPa)")
     for eps in (1e-3, 1e-2, 5e-2):
-        dS = trace(a.spacing, s0 * (1 + eps), d0, a.width, a.softening)[1] - y0
-        dD = trace(a.spacing, s0, d0 * (1 + eps), a.width, a.softening)[1] - y0
+        dS = trace(a.spacing, s0 * (1 + eps), d0, a.width, a.softening, ex)[1] - y0
+        dD = trace(a.spacing, s0, d0 * (1 + eps), a.width, a.softening, ex)[1] - y0
         print(f"  +{100 * eps:g} %:  Sigma {rms(dS, spall):.5f}   D_crit {rms(dD, spall):.5f}   "
               f"(per unit relative change: {rms(dS, spall) / eps:.3f} / {rms(dD, spall) / eps:.3f})")
-    tg, yg = trace(gen, s0, d0, 0.0, a.softening)
+    tg, yg = trace(gen, s0, d0, 0.0, a.softening, ex)
     best = None
     for sh in np.linspace(-0.04, 0.04, 161):
         d = np.interp(t, tg + sh, yg) - y0

@@ -27,7 +27,8 @@ from jaxsph import api  # noqa: E402
 TRUTH = (1.2, 0.007)
 
 
-def trace(spacing_mm, sigma, d_crit, width=0.0, softening=None):
+def trace(spacing_mm, sigma, d_crit, width=0.0, softening=None, extra=()):
+    """``(time µs, pmma_3 GPa)``; ``extra``: further ``(key, value)`` config settings."""
     cfg = api.config_for("panov", dim=1)
     kv = [("damage.spall_strength", f"{sigma} GPa"), ("damage.d_crit", f"{d_crit} cm"),
           ("sph.spacing", f"{spacing_mm} mm"), ("run.output_dt", "0.002 us"), ("run.t_end", "8.0 us")]
@@ -35,6 +36,7 @@ def trace(spacing_mm, sigma, d_crit, width=0.0, softening=None):
         kv += [("damage.smooth", True), ("damage.width", width)]
     if softening:
         kv += [("damage.softening", softening)]
+    kv += list(extra)
     for k, v in kv:
         cfg = api.set_config(cfg, k, v)
     r = api.simulate(cfg)
