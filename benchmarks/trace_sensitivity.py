@@ -34,6 +34,7 @@ def main(argv=None):
     ap.add_argument("--gen", type=float, default=None, help="finer spacing for the resolution error (default spacing/2)")
     ap.add_argument("--width", type=float, default=0.0, help="differentiable-mode width (0 = hard model)")
     ap.add_argument("--softening", default=None, help="damage.softening (default: the problem's)")
+    ap.add_argument("--part", default="1.5,2.9", help="the spall part: start,end after the arrival (µs)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="further config settings of both models, e.g. damage.growth=traction")
     a = ap.parse_args(argv)
@@ -45,7 +46,8 @@ def main(argv=None):
     gen = a.gen or a.spacing / 2
     t, y0 = trace(a.spacing, s0, d0, a.width, a.softening, ex)
     ta = arrival_time(t, y0, 0.2 * y0.max())
-    spall = (t >= ta + 1.5) & (t <= ta + 2.9)
+    p0, p1 = (float(x) for x in a.part.split(","))
+    spall = (t >= ta + p0) & (t <= ta + p1)
     whole = (t >= ta - 0.5) & (t <= ta + 2.9)
 
     def rms(d, sel):
@@ -53,7 +55,7 @@ def main(argv=None):
 
     mode = "hard" if not a.width else f"width {a.width}"
     print(f"1-D Panov, {a.spacing} mm, {mode}, softening {a.softening or 'default'} {a.set or ''}; RMS change of pmma_3 over "
-          f"{ta + 1.5:.2f}-{ta + 2.9:.2f} us (GPa)")
+          f"{ta + p0:.2f}-{ta + p1:.2f} us (GPa)")
     for eps in (1e-3, 1e-2, 5e-2):
         dS = trace(a.spacing, s0 * (1 + eps), d0, a.width, a.softening, ex)[1] - y0
         dD = trace(a.spacing, s0, d0 * (1 + eps), a.width, a.softening, ex)[1] - y0
