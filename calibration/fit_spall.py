@@ -369,7 +369,7 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
                             **({} if window_after is None else {"after_us": window_after}))
     t_end = float(window[1]) + BOUNDS["t_shift"][1] + 0.1
     model = SpallModel(cfg, t_split=t_split, t_end=t_end)
-    shift_init = "given"
+    shift_init = "given" if shift_given else "default"
     if not shift_given and "t_shift" in params:
         shift, shift_init = initial_shift(model.t_pre, model.y_pre, tr.time_us, tr.stress_GPa)
         if shift is not None:

@@ -96,16 +96,20 @@ def _hermite(t_query, t_grid, y):
 
 
 def arrival_time(t, y, level):
-    """First time ``y`` reaches ``level`` (linear between samples), or None if it never does."""
-    t = np.asarray(t, float)
+    """First time ``y`` reaches ``level`` (linear between samples), or None if
+    it never does; the arrival that :func:`default_window` also uses."""
     y = np.asarray(y, float)
-    hit = np.nonzero(y >= level)[0]
-    if len(hit) == 0:
+    if not np.any(y >= level):
         return None
-    k = int(hit[0])
-    if k == 0:
-        return float(t[0])
-    return float(t[k - 1] + (level - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]))
+    return float(_arrival(jnp.asarray(t, float), jnp.asarray(y), level))
+
+
+def _arrival(t, y, level):
+    """``arrival_time`` in jax (``t[0]`` when ``y`` never reaches ``level``)."""
+    k = jnp.argmax(y >= level)
+    km = jnp.maximum(k - 1, 0)
+    dy = jnp.where(k > 0, y[k] - y[km], 1.0)
+    return jnp.where(k > 0, t[km] + (level - y[km]) * (t[k] - t[km]) / dy, t[0])
 
 
 def default_window(t_meas, y_meas, *, frac=0.2, before_us=0.5, after_us=2.9):
@@ -143,11 +147,7 @@ def default_window(t_meas, y_meas, *, frac=0.2, before_us=0.5, after_us=2.9):
 
 @jax.jit
 def _window(t, y, frac, before_us, after_us):
-    thr = frac * jnp.max(y)
-    k = jnp.argmax(y >= thr)
-    km = jnp.maximum(k - 1, 0)
-    dy = jnp.where(k > 0, y[k] - y[km], 1.0)
-    t_arr = jnp.where(k > 0, t[km] + (thr - y[km]) * (t[k] - t[km]) / dy, t[0])
+    t_arr = _arrival(t, y, frac * jnp.max(y))
     return t_arr - before_us, t_arr + after_us
 
 

@@ -261,19 +261,16 @@ class RunWriter:
 
         fig, ax = plt.subplots(figsize=(7, 4.2))
         # the stress gauges; a problem without any (the ring) plots the gauges of its first field instead
-        units = [gauge_units(gg.field)[1] for gg in res.sim.gauges]
-        shown = "GPa" if "GPa" in units or not units else units[0]
-        for gg, unit in zip(res.sim.gauges, units):
-            if unit != shown:
-                continue
-            sc, _ = gauge_units(gg.field)
+        gauges = [(gg, *gauge_units(gg.field)) for gg in res.sim.gauges]
+        stress = [g for g in gauges if g[2] == "GPa"]
+        shown = stress or [g for g in gauges if g[2] == gauges[0][2]]
+        for gg, sc, _ in shown:
             ax.plot(res.time, res.gauges[gg.name] * sc, label=gg.name, lw=1.2)
         ax.set_xlabel("time (µs, from the start of the run)")
-        if shown == "GPa":
+        if stress or not shown:
             ax.set_ylabel("longitudinal stress (GPa, compression +)")
         else:
-            field = next(gg.field for gg, u in zip(res.sim.gauges, units) if u == shown)
-            ax.set_ylabel(f"{field.replace('_', ' ')} ({shown})")
+            ax.set_ylabel(f"{shown[0][0].field.replace('_', ' ')} ({shown[0][2]})")
         ax.set_title(f"jaxsph {res.sim.meta.get('problem', '')} — {res.sim.static.dim}-D")
         ax.grid(alpha=0.3)
         if ax.lines:  # a problem without gauges gets an empty frame, not a legend warning
