@@ -45,7 +45,7 @@ def _state_arrays(res):
 
 def _fragment_masses(sim):
     try:
-        from jaxsph.fragments import fragments_of
+        from jaxsph.damage.fragments import fragments_of
     except ImportError:
         from jaxsph.damage.fragments import fragments_of
     return np.sort(np.asarray(fragments_of(sim).mass))[::-1]

@@ -7,7 +7,7 @@ per configuration), this script
    :func:`jaxsph.builder.assemble` (one body, no gauges, contact enabled),
 2. gives it a small deforming velocity field (a converging ramp along x of
    ±30.4 m/s at the faces, a shear ramp along y, and 1 % random noise),
-3. times a first :func:`jaxsph.integrate.advance` call (compile + run) and a
+3. times a first :func:`jaxsph.time.step.advance` call (compile + run) and a
    second call of the same shape (steady state) with
    :func:`jax.block_until_ready`,
 
@@ -76,7 +76,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
 
     import jaxsph  # noqa: F401,E402  (enables float64)
     from jaxsph import builder, materials
-    from jaxsph.integrate import advance, initial_contact_list
+    from jaxsph.time.step import advance, initial_contact_list
 
     dtype = {"float32": jnp.float32, "float64": jnp.float64}[dtype_name]
     side = max(2, int(round(n_target ** (1.0 / 3.0))))
@@ -103,7 +103,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
     sim = dataclasses.replace(sim, carry=carry)
 
     # first call (compile + run), then a second (steady state).  On a
-    # contact-list overflow in either, grow the list as jaxsph.driver.run does
+    # contact-list overflow in either, grow the list as jaxsph.time.driver.run does
     # and redo both from the start (so the timed calls never drop pairs; the
     # timed first call then includes the recompilation)
     reallocs = 0

@@ -8,7 +8,7 @@ everything that must not change under ``grad``: Δt, the contact-list and
 cell capacities, the static configuration.  ``model.trace(theta)`` then
 returns the full ``pmma_3`` trace (GPa) on ``model.time`` (µs), the part
 after ``t_split`` from a checkpointed ``lax.scan``
-(:func:`jaxsph.integrate.advance_gauges`), differentiable in ``theta``:
+(:func:`jaxsph.time.step.advance_gauges`), differentiable in ``theta``:
 
 - ``spall_strength`` (GPa), ``d_crit`` (cm), and any other leaf reachable by
   a name in :data:`PARAM_PATHS`.
@@ -25,8 +25,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import api, driver
-from jaxsph.integrate import advance_gauges
+from jaxsph import api
+from jaxsph.time import driver
+from jaxsph.time.step import advance_gauges
 
 __all__ = ["SpallModel", "PARAM_PATHS", "CalibrationError"]
 

@@ -9,7 +9,7 @@ reads
   :func:`write_trace_csv` writes); units may also be written ``time (ns)`` or
   ``stress [MPa]``.  Comment lines ``# key = value`` go into ``Trace.meta``;
 * jaxsph's ``gauges.csv`` (header ``time_us,<gauge>_<unit>,...``, see
-  :mod:`jaxsph.io`), the gauge chosen with ``column=`` (default ``pmma_3``);
+  :mod:`jaxsph.output.writer`), the gauge chosen with ``column=`` (default ``pmma_3``);
 * an HDF5 file with 1-D datasets ``time_<unit>`` and ``stress_<unit>`` (or the
   dataset named by ``column``), or jaxsph's ``result.h5`` (dataset ``time``
   and group ``gauges``, each with a ``units`` attribute).

@@ -19,8 +19,8 @@ import math
 import os
 
 from . import config as C
-from .driver import Result, run
-from .io import RunWriter
+from .output.writer import RunWriter
+from .time.driver import Result, run
 from .problems import get as get_problem
 
 __all__ = ["config_for", "set_config", "resolve_config", "build", "simulate", "config_toml"]

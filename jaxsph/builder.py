@@ -17,10 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import bonds as _bonds
-from .integrate import Carry, Errors, initial_contact_list
-from .kernels import make_kernel
+from .sph import bonds as _bonds
+from .sph import ghosts as _ghosts
+from .sph.kernels import make_kernel
 from .state import DamageParams, Geometry, Ledger, Params, State, Static
+from .time.step import Carry, Errors, initial_contact_list
 
 __all__ = ["Body", "Gauge", "Simulation", "assemble", "lattice_block"]
 
@@ -102,7 +103,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     bond).  ``output_dt``: if given, the
     CFL step is shortened (never lengthened) so that it divides it exactly.
     """
-    from .damage import AREAS, BREAKS, INITIATIONS, LAWS
+    from .damage.bonds import AREAS, BREAKS, INITIATIONS, LAWS
     for name, val, ok in (("damage", damage, LAWS), ("damage_initiation", damage_initiation, INITIATIONS),
                           ("damage_area", damage_area, AREAS), ("damage_break", damage_break, BREAKS),
                           ("damage_volume", damage_volume, ("bond", "particles")),
@@ -124,8 +125,8 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         slices.append((start, start + len(b.X), int(b.material)))
         start += len(b.X)
 
-    ghosts = _bonds.make_ghosts(X, tuple(symmetry_planes), band=kern.kappa * h.max() * 1.0001) \
-        if symmetry_planes else _bonds.no_ghosts(dim)
+    ghosts = _ghosts.make_ghosts(X, tuple(symmetry_planes), band=kern.kappa * h.max() * 1.0001) \
+        if symmetry_planes else _ghosts.no_ghosts(dim)
     table = _bonds.build_bonds(X, h, body, kern.kappa, ghosts)
     se = np.concatenate([spacing, spacing[ghosts.src]])
     he = np.concatenate([h, h[ghosts.src]])
@@ -141,7 +142,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     g = np.where(table.mask[..., None], g, 0.0)
     w0 = np.where(table.mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1), jnp.asarray(hij))), 0.0)
     area0 = V0[:n, None] * V0[table.nbr] * np.linalg.norm(g, axis=-1)
-    from .damage import normalised_area
+    from .damage.bonds import normalised_area
     rij = np.linalg.norm(table.dX, axis=-1)
     area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[:n, None]),
                                            jnp.asarray(se[table.nbr]), dim, kernel))
@@ -210,7 +211,7 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
     # reference correction (used as is while no bond can break)
-    from . import tlsph as _tl
+    from .solvers import tlsph as _tl
     L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), correction)
     geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
     if damage_params is None:

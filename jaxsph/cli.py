@@ -70,7 +70,7 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     from . import api
     from .config import ConfigError
-    from .driver import SimulationError
+    from .time.driver import SimulationError
     from .problems import PROBLEMS
 
     try:

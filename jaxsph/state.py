@@ -21,19 +21,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .eos import AbstractEOS
-from .strength import AbstractStrength
+from .materials.material import Material
 
 __all__ = ["Material", "DamageParams", "Params", "Geometry", "Static", "State", "Ledger"]
-
-
-class Material(eqx.Module):
-    """A material: reference density, EOS and strength model."""
-
-    rho0: jax.Array  # g/cm³
-    eos: AbstractEOS
-    strength: AbstractStrength
-    name: str = eqx.field(static=True, default="material")
 
 
 class DamageParams(eqx.Module):
@@ -165,7 +155,7 @@ class State(eqx.Module):
 
     @property
     def J(self):
-        from .tlsph import det
+        from .sph.linalg import det
 
         return det(self.F)
 

@@ -4,7 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import bonds, builder, neighbours
+from jaxsph import builder
+from jaxsph.sph import bonds, ghosts, neighbours
 
 
 def _two_bodies(dim, rng):
@@ -33,8 +34,8 @@ def test_bonds_equal_brute_force(dim):
 def test_ghost_partners_are_mirror_bonds():
     dx = 0.1
     X = builder.lattice_block([0, 0], [0.6, 0.6], dx, 2)
-    planes = (bonds.SymmetryPlane(1, 0.0), bonds.SymmetryPlane(1, 0.6))
-    g = bonds.make_ghosts(X, planes, band=2 * 1.3 * dx)
+    planes = (ghosts.SymmetryPlane(1, 0.0), ghosts.SymmetryPlane(1, 0.6))
+    g = ghosts.make_ghosts(X, planes, band=2 * 1.3 * dx)
     t = bonds.build_bonds(X, np.full(len(X), 1.3 * dx), np.zeros(len(X), int), 2.0, g)
     assert g.n > 0
     # a ghost's reference position is the reflection of its source
@@ -82,8 +83,8 @@ def test_driver_regrows_overflowing_contact_list_and_reruns():
     import dataclasses
 
     from jaxsph import api
-    from jaxsph.driver import run
-    from jaxsph.integrate import initial_contact_list
+    from jaxsph.time.driver import run
+    from jaxsph.time.step import initial_contact_list
 
     cfg = api.config_for("panov", dim=1, run__t_end=1.5)
     ref = run(api.build(cfg), 1.5, 0.01)

@@ -8,8 +8,8 @@ from conftest import arrival
 from hugoniot import hugoniot_state
 from jaxsph import builder, materials
 from jaxsph.builder import Body, Gauge
-from jaxsph.driver import run
-from jaxsph.integrate import advance
+from jaxsph.time.driver import run
+from jaxsph.time.step import advance
 from jaxsph.materials import LIBRARY
 
 CU = LIBRARY["ofhc_copper"]

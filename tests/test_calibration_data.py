@@ -108,7 +108,7 @@ def test_bad_csv_files_raise_clear_errors(tmp_path, text, words):
 
 
 def _gauges_csv(tmp_path):
-    """A gauges.csv exactly as jaxsph.io.RunWriter writes it."""
+    """A gauges.csv exactly as jaxsph.output.writer.RunWriter writes it."""
     names = [("pmma_3", "GPa", S), ("pmma_1", "GPa", 1.1 * S), ("flyer_v", "m/s", 300 + 0 * S)]
     lines = ["time_us," + ",".join(f"{n}_{u}" for n, u, _ in names)]
     for k, t in enumerate(T):
@@ -141,7 +141,7 @@ def test_hdf5_plain_and_result_h5(tmp_path):
     np.testing.assert_allclose(tr.stress_GPa, S, rtol=1e-12, atol=1e-15)
     assert tr.meta == {"shot": "Panov 2006"} and tr.source.endswith(":stress_MPa")
 
-    q = tmp_path / "result.h5"          # the layout of jaxsph.io.RunWriter
+    q = tmp_path / "result.h5"          # the layout of jaxsph.output.writer.RunWriter
     with h5py.File(q, "w") as f:
         f.attrs["jaxsph_version"] = "0.1.0"
         f.attrs["dim"] = 1

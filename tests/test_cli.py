@@ -129,8 +129,8 @@ def test_nan_is_reported_with_particle_step_and_field(tmp_path):
     import dataclasses
 
     from jaxsph import api
-    from jaxsph.driver import SimulationError, run
-    from jaxsph.io import RunWriter
+    from jaxsph.time.driver import SimulationError, run
+    from jaxsph.output.writer import RunWriter
 
     cfg = api.config_for("panov", dim=1, run__t_end=0.5, run__output_dt=0.01, run__chunk_steps=50)
     sim = api.build(cfg)

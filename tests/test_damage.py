@@ -5,9 +5,10 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import builder, damage, materials
+from jaxsph import builder, materials
+from jaxsph.damage import bonds as damage
 from jaxsph.builder import Body
-from jaxsph.integrate import extended_positions
+from jaxsph.sph.ghosts import extended_positions
 
 
 def _bar(law, **kw):
@@ -198,7 +199,7 @@ def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
     correction) the force and the measured strain ``F − I`` are both (1 − D)
     times the undamaged ones.  Exact ratios (round-off; F to the step's
     displacement increment)."""
-    from jaxsph.integrate import step
+    from jaxsph.time.step import step
 
     def end_force(softening, D):
         sim = _bar("linear", damage_softening=softening)

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import arrival, panov_run
-from jaxsph import builder, damage, materials
+from jaxsph import builder, materials
+from jaxsph.damage import bonds as damage
 from jaxsph.builder import Body
-from jaxsph.fragments import find_fragments, first_break_plane, fragments_of, mott_curve
-from jaxsph.integrate import Carry, step
+from jaxsph.damage.fragments import find_fragments, first_break_plane, fragments_of, mott_curve
+from jaxsph.time.step import Carry, step
 from jaxsph.materials import LIBRARY
 from jaxsph.state import DamageParams
 
@@ -224,7 +225,8 @@ def test_panov_damage_conservation_and_monotone(spall1d):
 def test_damage_never_decreases_over_a_run():
     """Damage is history: D after 6 µs ≥ D after 5 µs bond by bond (and the
     break times of bonds broken by 5 µs are unchanged)."""
-    from jaxsph import api, driver
+    from jaxsph import api
+    from jaxsph.time import driver
     cfg = api.config_for("panov", damage__model="cochran-banner", run__t_end=5.0)
     sim = api.build(cfg)
     r1 = driver.run(sim, 5.0, 0.1)

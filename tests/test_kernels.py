@@ -1,4 +1,4 @@
-"""Tests for jaxsph.kernels: normalisation, derivatives, symmetry, safety, dtypes."""
+"""Tests for jaxsph.sph.kernels: normalisation, derivatives, symmetry, safety, dtypes."""
 
 import jax
 
@@ -11,7 +11,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from scipy import integrate  # noqa: E402
 
-from jaxsph.kernels import KERNELS, AbstractKernel, make_kernel  # noqa: E402
+from jaxsph.sph.kernels import KERNELS, AbstractKernel, make_kernel  # noqa: E402
 
 CASES = [(name, dim) for name in KERNELS for dim in (1, 2, 3)]
 IDS = [f"{name}-{dim}d" for name, dim in CASES]

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from jaxsph import builder
-from jaxsph.eos import LinearPolynomial
-from jaxsph.integrate import advance
-from jaxsph.state import Material
-from jaxsph.strength import Fluid
+from jaxsph.materials import LinearPolynomial
+from jaxsph.time.step import advance
+from jaxsph.materials import Material
+from jaxsph.materials import Fluid
 
 
 @pytest.mark.parametrize("setup", ["thesis", "corrected"])
@@ -38,7 +38,7 @@ def test_tlsph_stable_in_tension(rel_volume, setup):
     X = builder.lattice_block([0, 0], [n * dx, n * dx], dx, 2)
     ij = np.round(X / dx - 0.5).astype(int)
     edge = np.nonzero((ij.min(1) < 2) | (ij.max(1) > n - 3))[0]
-    from jaxsph.bonds import SymmetryPlane
+    from jaxsph.sph.ghosts import SymmetryPlane
     if setup == "thesis":
         kw = dict(correction=False, velocity_bcs=[(edge, 0, 0.0), (edge, 1, 0.0)])
     else:

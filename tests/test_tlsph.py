@@ -4,9 +4,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import builder, contact, materials, tlsph
-from jaxsph.bonds import SymmetryPlane
-from jaxsph.integrate import advance, extended_positions
+from jaxsph import builder, materials
+from jaxsph.boundaries import contact
+from jaxsph.solvers import tlsph
+from jaxsph.sph.ghosts import extend_vector
+from jaxsph.sph.ghosts import SymmetryPlane
+from jaxsph.sph.ghosts import extended_positions
+from jaxsph.time.step import advance
 
 
 def _block(dim, planes=False, dtype=jnp.float64, vel=None):
@@ -34,7 +38,7 @@ def test_patch_linear_field_exact_everywhere(dim, planes):
     wb = g.mask.astype(u.dtype)
     L = tlsph.correction_matrix(g, wb)
     gt = tlsph.corrected_gradient(g, L)
-    ue = tlsph.extend_vector(u, g)  # ghosts: the reflected field about the planes through 0
+    ue = extend_vector(u, g)  # ghosts: the reflected field about the planes through 0
     grad = tlsph.gradient_sum(ue, u, gt, g, wb)
     np.testing.assert_allclose(np.asarray(grad), np.broadcast_to(A, grad.shape), atol=1e-13)
 

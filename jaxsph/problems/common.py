@@ -6,8 +6,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..config import ConfigError, Key
-from ..kernels import KERNELS
-from ..materials import LIBRARY, MATERIAL_KEYS, make_material
+from ..sph.kernels import KERNELS
+from ..materials.library import LIBRARY, MATERIAL_KEYS, make_material
 
 RUN_SCHEMA = {
     "run.dim": Key(1, doc="spatial dimension (2-D/3-D are extrusions with symmetry planes)", choices=(1, 2, 3), kind=int),
@@ -44,9 +44,9 @@ CONTACT_SCHEMA = {
 }
 
 
-from ..damage import AREAS, INITIATIONS, LAWS  # noqa: E402
+from ..damage.bonds import AREAS, INITIATIONS, LAWS  # noqa: E402
 
-from ..damage import BREAKS  # noqa: E402
+from ..damage.bonds import BREAKS  # noqa: E402
 
 DAMAGE_SCHEMA = {
     "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage)", choices=LAWS, kind=str),

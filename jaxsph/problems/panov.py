@@ -17,17 +17,17 @@ compression positive, averaged over the particles of the layer): ``pmma_3``
 ``[gauges.NAME]`` table with ``body`` and ``layer`` (0-based from the body's
 impact-side face), ``position`` (x in mm, nearest layer) or ``particles``
 (indices within the body), and ``field``
-(see ``jaxsph.integrate.GAUGE_FIELDS``).
+(see ``jaxsph.output.gauges.GAUGE_FIELDS``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..bonds import SymmetryPlane
+from ..sph.ghosts import SymmetryPlane
 from ..builder import Body, Gauge, assemble, lattice_block
 from ..config import ConfigError, Key
-from ..integrate import GAUGE_FIELDS
+from ..output.gauges import GAUGE_FIELDS
 from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema,
                      materials_from)
 

@@ -77,7 +77,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from . import tlsph
+from ..sph import linalg
+from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
 
 __all__ = ["LAWS", "INITIATIONS", "AREAS", "broken", "update", "particle_damage", "normalised_area",
            "bond_traction"]
@@ -113,7 +114,7 @@ def normalised_area(r, h, spacing_i, spacing_j, dim, kernel):
     identical to the thesis' in 1-D, and in 2-D/3-D it gives a bond the
     ``D_CB`` that the same bond has in 1-D.
     """
-    from .kernels import make_kernel
+    from ..sph.kernels import make_kernel
 
     k1 = make_kernel(kernel, 1)
     a1 = spacing_i * spacing_j * jnp.abs(k1.dw_dr(r, h))
@@ -175,7 +176,7 @@ def update(state, geom, params, static, x_ext, x, J=None):
     nvec = xij / l[..., None]
 
     sigma = st.cauchy(with_q=False)
-    Ti, Tj = bond_traction(sigma, tlsph.extend_tensor(sigma, geom), nvec, geom.nbr, static.initiation, ends=True)
+    Ti, Tj = bond_traction(sigma, extend_tensor(sigma, geom), nvec, geom.nbr, static.initiation, ends=True)
     T = 0.5 * (Ti + Tj)
     sig = dp.spall_strength * geom.strength_scale
 
@@ -193,11 +194,11 @@ def update(state, geom, params, static, x_ext, x, J=None):
     # neighbours as a front (measured in the expanding ring)
     g = flag if static.damage_gate == "flag" else above(jnp.minimum(Ti, Tj)) * fm * geom.damage_region
 
-    J = tlsph.det(st.F) if J is None else J
+    J = linalg.det(st.F) if J is None else J
     V = geom.V0[: static.n] * J
-    Ve = tlsph.extend_scalar(V, geom)
+    Ve = extend_scalar(V, geom)
     trd = jnp.trace(st.d, axis1=-2, axis2=-1)
-    trde = tlsph.extend_scalar(trd, geom)
+    trde = extend_scalar(trd, geom)
     if static.area == "interaction":
         A = geom.area0
     elif static.area == "constant":
@@ -209,7 +210,7 @@ def update(state, geom, params, static, x_ext, x, J=None):
 
     if static.damage in ("mod-a", "mod-b", "cochran-banner"):
         # l^n - l^{n-1}: x^{n-1} = x^n - Δt v^{n-1/2}
-        vij = tlsph.extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
+        vij = extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
         xprev = xij - dt * vij
         lprev = jnp.sqrt(jnp.maximum(jnp.sum(xprev**2, -1), 1e-300))
         dl = jnp.maximum(l - lprev, 0.0)

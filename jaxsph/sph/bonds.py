@@ -22,58 +22,9 @@ import dataclasses
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["SymmetryPlane", "GhostSet", "make_ghosts", "no_ghosts", "BondTable", "build_bonds", "brute_force_bonds"]
+from .ghosts import GhostSet, no_ghosts
 
-
-@dataclasses.dataclass(frozen=True)
-class SymmetryPlane:
-    """Mirror plane ``X[axis] = position`` (cm)."""
-
-    axis: int
-    position: float
-
-
-@dataclasses.dataclass(frozen=True)
-class GhostSet:
-    """Mirror ghosts ``X_g = sign * X_src + offset``.  ``src [G]`` real source
-    index, ``sign [G, d]`` the diagonal of the reflection, ``offset [G, d]``,
-    ``X [G, d]`` reference positions."""
-
-    src: np.ndarray
-    sign: np.ndarray
-    offset: np.ndarray
-    X: np.ndarray
-
-    @property
-    def n(self) -> int:
-        return len(self.src)
-
-
-def make_ghosts(X: np.ndarray, planes: tuple[SymmetryPlane, ...], band: float) -> GhostSet:
-    """Reflect every particle within ``band`` of each plane (also ghosts made
-    by earlier planes, which gives the edge/corner ghosts in 3-D)."""
-    n, d = X.shape
-    src = np.arange(n)
-    sign = np.ones((n, d))
-    off = np.zeros((n, d))
-    pos = X.copy()
-    for pl in planes:
-        near = np.abs(pos[:, pl.axis] - pl.position) < band
-        new_pos = pos[near].copy()
-        new_pos[:, pl.axis] = 2.0 * pl.position - new_pos[:, pl.axis]
-        new_sign = sign[near].copy()
-        new_sign[:, pl.axis] *= -1.0
-        new_off = off[near].copy()
-        new_off[:, pl.axis] = 2.0 * pl.position - new_off[:, pl.axis]
-        src = np.concatenate([src, src[near]])
-        sign = np.concatenate([sign, new_sign])
-        off = np.concatenate([off, new_off])
-        pos = np.concatenate([pos, new_pos])
-    return GhostSet(src=src[n:], sign=sign[n:], offset=off[n:], X=pos[n:])
-
-
-def no_ghosts(d: int) -> GhostSet:
-    return GhostSet(np.zeros(0, int), np.ones((0, d)), np.zeros((0, d)), np.zeros((0, d)))
+__all__ = ["BondTable", "build_bonds", "brute_force_bonds"]
 
 
 @dataclasses.dataclass(frozen=True)

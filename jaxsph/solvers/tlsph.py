@@ -26,81 +26,17 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..sph.ghosts import extend_tensor
+from ..sph.linalg import det, inv, safe_inverse
+
 __all__ = [
-    "extend_vector",
-    "extend_tensor",
-    "extend_scalar",
+    "conditioning",
+    "corrected_gradient",
     "correction_matrix",
     "gradient_sum",
     "internal_force",
     "hourglass_force",
 ]
-
-
-def extend_scalar(a, geom):
-    """``[N] -> [Ne]``: append ghost copies."""
-    return jnp.concatenate([a, a[geom.ghost_src]])
-
-
-def extend_vector(a, geom):
-    """``[N, d] -> [Ne, d]``: ghosts carry the reflected vector ``R a``."""
-    return jnp.concatenate([a, a[geom.ghost_src] * geom.ghost_sign])
-
-
-def extend_tensor(a, geom):
-    """``[N, d, d] -> [Ne, d, d]``: ghosts carry ``R a R``."""
-    sg = geom.ghost_sign
-    return jnp.concatenate([a, a[geom.ghost_src] * sg[:, :, None] * sg[:, None, :]])
-
-
-def det(M):
-    """Determinant of ``[..., d, d]``, ``d <= 3``, in closed form (no LAPACK
-    custom call: cheaper for batches of tiny matrices, and it avoided a
-    hang of XLA:CPU seen with batched LAPACK calls inside the 3-D damage step)."""
-    d = M.shape[-1]
-    if d == 1:
-        return M[..., 0, 0]
-    if d == 2:
-        return M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] * M[..., 1, 0]
-    return (M[..., 0, 0] * (M[..., 1, 1] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 1])
-            - M[..., 0, 1] * (M[..., 1, 0] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 0])
-            + M[..., 0, 2] * (M[..., 1, 0] * M[..., 2, 1] - M[..., 1, 1] * M[..., 2, 0]))
-
-
-def inv(M):
-    """Inverse of ``[..., d, d]``, ``d <= 3``, by the adjugate (see :func:`det`)."""
-    d = M.shape[-1]
-    D = det(M)[..., None, None]
-    if d == 1:
-        return 1.0 / D
-    if d == 2:
-        adj = jnp.stack([jnp.stack([M[..., 1, 1], -M[..., 0, 1]], -1),
-                         jnp.stack([-M[..., 1, 0], M[..., 0, 0]], -1)], -2)
-        return adj / D
-    c = lambda i, j: M[..., i, j]  # noqa: E731
-    rows = []
-    for i in range(3):
-        row = []
-        for j in range(3):
-            # adj[i, j] = cofactor[j, i]
-            a, b = [k for k in range(3) if k != j], [k for k in range(3) if k != i]
-            minor = c(a[0], b[0]) * c(a[1], b[1]) - c(a[0], b[1]) * c(a[1], b[0])
-            row.append(((-1) ** (i + j)) * minor)
-        rows.append(jnp.stack(row, -1))
-    return jnp.stack(rows, -2) / D
-
-
-def _safe_inverse(M, fallback_tol=1e-3):
-    """Inverse of ``[N, d, d]``; where ``|det M|`` is tiny relative to the
-    scale of ``M`` (too few bonds left, e.g. after fracture) fall back to the
-    identity (uncorrected gradient), never NaN."""
-    d = M.shape[-1]
-    eye = jnp.eye(d, dtype=M.dtype)
-    dM = det(M)
-    scale = jnp.max(jnp.abs(M), axis=(-2, -1)) ** d
-    ok = jnp.abs(dM) > fallback_tol * jnp.maximum(scale, 1e-30)
-    Msafe = jnp.where(ok[:, None, None], M, eye)
-    return jnp.where(ok[:, None, None], inv(Msafe), eye)
 
 
 REG_START = 0.3  # conditioning below which the correction is regularised (undamaged lattice: >= 0.65)
@@ -122,14 +58,14 @@ def correction_matrix(geom, wb, correction: bool = True, regularise: bool = Fals
     V0j = geom.V0[geom.nbr] * wb
     M = jnp.einsum("nk,nka,nkb->nab", V0j, geom.grad0, geom.dX)
     if not regularise:
-        return _safe_inverse(M)
+        return safe_inverse(M)
     mx = jnp.max(jnp.abs(M), axis=(-2, -1))
     cond = jnp.abs(det(M)) / jnp.maximum(mx**d, 1e-300)
     eps = REG_EPS * mx * jnp.clip(1.0 - cond / REG_START, 0.0, 1.0)
     eye = jnp.eye(d, dtype=M.dtype)
     MtM = jnp.einsum("nba,nbc->nac", M, M) + (eps**2)[:, None, None] * eye
-    Lreg = jnp.einsum("nab,ncb->nac", _safe_inverse(MtM), M)
-    return jnp.where((cond >= REG_START)[:, None, None], _safe_inverse(M), Lreg)
+    Lreg = jnp.einsum("nab,ncb->nac", safe_inverse(MtM), M)
+    return jnp.where((cond >= REG_START)[:, None, None], safe_inverse(M), Lreg)
 
 
 def conditioning(geom, wb):

@@ -27,12 +27,16 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from . import contact as _contact
-from . import damage as _damage
-from . import neighbours as _nb
-from . import tlsph
-from .eos import eos_bulk_modulus
-from .strength import deviator, radial_return
+from ..boundaries import contact as _contact
+from ..boundaries.walls import wall_force
+from ..damage import bonds as _damage
+from ..materials.eos.base import eos_bulk_modulus
+from ..materials.plasticity import radial_return
+from ..output.gauges import gauge_values
+from ..solvers import tlsph
+from ..sph import neighbours as _nb
+from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
+from ..sph.linalg import det, deviator, inv
 
 __all__ = ["Errors", "Carry", "step", "advance", "gauge_values", "energies", "NAN_FIELDS", "GAUGE_FIELDS"]
 
@@ -60,12 +64,6 @@ class Carry(eqx.Module):
     clist: object
     errors: Errors
     step: jax.Array  # int32 step counter
-
-
-def extended_positions(x, geom):
-    if geom.ghost_src.shape[0] == 0:
-        return x
-    return jnp.concatenate([x, x[geom.ghost_src] * geom.ghost_sign + geom.ghost_offset])
 
 
 def contact_search_radius(geom, static):
@@ -136,7 +134,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
             # the correction matrix would scale the floor back up to a full
             # bond — measured: 20 % off the hard trace at width 0.02)
             floor = 0.05 * params.damage.width
-            lost_e = tlsph.extend_scalar(lost, geom)
+            lost_e = extend_scalar(lost, geom)
             keep = ~(lost[:, None] | lost_e[geom.nbr])
             wb = geom.mask.astype(dtype) * jnp.where(keep, floor + (1.0 - floor) * (1.0 - st.D), 0.0)
         # regularised where the intact bonds stop spanning the space (a
@@ -155,8 +153,8 @@ def step(carry: Carry, params, geom, static) -> Carry:
             gt = tlsph.corrected_gradient(geom, L)
 
     # ---- 1. forces at n --------------------------------------------------
-    J = tlsph.det(st.F)
-    Finv = tlsph.inv(st.F)
+    J = det(st.F)
+    Finv = inv(st.F)
     sigma = st.cauchy(with_q=True)
     P = J[:, None, None] * jnp.einsum("nab,ncb->nac", sigma, Finv)  # J σ F^{-T}
     if static.damage != "none" and static.softening == "stress":
@@ -169,7 +167,7 @@ def step(carry: Carry, params, geom, static) -> Carry:
 
     x = geom.X + st.u
     xe = extended_positions(x, geom)
-    ve = tlsph.extend_vector(st.v, geom)
+    ve = extend_vector(st.v, geom)
     clist = carry.clist
     f_spring = jnp.zeros_like(x)
     f_damp = jnp.zeros_like(x)
@@ -190,14 +188,14 @@ def step(carry: Carry, params, geom, static) -> Carry:
         fs, fd, pe_c = _contact.contact_force(xe, ve, clist, active, geom, params, dim,
                                               params.damage.width if static.smooth else None, rest=rest)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
-    fs, fd, pe_w = _contact.wall_force(x, st.v, geom, params, dim)
+    fs, fd, pe_w = wall_force(x, st.v, geom, params, dim)
     f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
 
     K_s, G, rho0 = _material_moduli(params, static, st, J)
     if static.hourglass:
         young = 9.0 * K_s * G / jnp.maximum(3.0 * K_s + G, 1e-30)
         young = jnp.where(G > 0, young, K_s)
-        f_hg = tlsph.hourglass_force(st.F, xe, x, geom, wb, young, tlsph.extend_scalar(young, geom),
+        f_hg = tlsph.hourglass_force(st.F, xe, x, geom, wb, young, extend_scalar(young, geom),
                                      params.hourglass)
     else:
         f_hg = jnp.zeros_like(x)
@@ -218,15 +216,15 @@ def step(carry: Carry, params, geom, static) -> Carry:
     u_new = st.u + dt * v_new
 
     # ---- 4. kinematics ----------------------------------------------------
-    ue = tlsph.extend_vector(u_new, geom)
-    vne = tlsph.extend_vector(v_new, geom)
+    ue = extend_vector(u_new, geom)
+    vne = extend_vector(v_new, geom)
     F_new = jnp.where(lost[:, None, None], st.F, eye + tlsph.gradient_sum(ue, u_new, gt, geom, wb))
     Fdot = tlsph.gradient_sum(vne, v_new, gt, geom, wb)
     F_mid = 0.5 * (st.F + F_new)
-    lgrad = jnp.einsum("nab,nbc->nac", Fdot, tlsph.inv(F_mid))
+    lgrad = jnp.einsum("nab,nbc->nac", Fdot, inv(F_mid))
     dr = 0.5 * (lgrad + jnp.swapaxes(lgrad, -1, -2))
     wr = 0.5 * (lgrad - jnp.swapaxes(lgrad, -1, -2))
-    J_new = tlsph.det(F_new)
+    J_new = det(F_new)
     J_mid = 0.5 * (J + J_new)
 
     # ---- 5. damage (previous step's fields) -------------------------------
@@ -302,55 +300,6 @@ def step(carry: Carry, params, geom, static) -> Carry:
     return Carry(state=new, clist=clist, errors=errors, step=k + 1), (pe, ke)
 
 
-GAUGE_FIELDS = (
-    "stress_xx", "stress_yy", "stress_zz", "velocity_x", "velocity_y", "velocity_z",
-    "displacement_x", "pressure", "density", "eps_p", "internal_energy", "damage",
-)
-
-
-def particle_field(name, state, geom, params, static):
-    """Per-particle field ``[N]`` for gauges.  ``stress_xx`` is the
-    longitudinal Cauchy stress **compression positive**, ``-σ_xx``, including
-    artificial viscosity."""
-    if name.startswith("stress_"):
-        a = "xyz".index(name[-1])
-        if a >= static.dim:
-            # implied out-of-plane deviatoric component (uniaxial / plane strain)
-            s = state.s
-            sa = -0.5 * s[:, 0, 0] if static.dim == 1 else -(s[:, 0, 0] + s[:, 1, 1])
-            return state.p + state.q - sa
-        return -state.cauchy(with_q=True)[:, a, a]
-    if name.startswith("velocity_"):
-        a = "xyz".index(name[-1])
-        return state.v[:, a] if a < static.dim else jnp.zeros_like(state.p)
-    if name == "displacement_x":
-        return state.u[:, 0]
-    if name == "pressure":
-        return state.p
-    if name == "density":
-        rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
-                                for a_, b, mi in static.body_slices])
-        return rho0 / tlsph.det(state.F)
-    if name == "eps_p":
-        return state.eps_p
-    if name == "internal_energy":
-        return state.E
-    if name == "damage":
-        return _damage.particle_damage(state.D, geom.mask)
-    raise ValueError(f"unknown gauge field {name!r}; valid: {', '.join(GAUGE_FIELDS)}")
-
-
-def gauge_values(state, geom, params, static):
-    """``[Ng]`` gauge readings (internal units)."""
-    if not static.gauge_fields:
-        return jnp.zeros((0,), state.u.dtype)
-    vals = []
-    for g, name in enumerate(static.gauge_fields):
-        f = particle_field(name, state, geom, params, static)
-        vals.append(jnp.sum(f[geom.gauge_idx[g]] * geom.gauge_w[g]))
-    return jnp.stack(vals)
-
-
 def energies(state, ke, pe, geom):
     """``[kinetic, internal, contact, hourglass, boundary_work]``.  Kinetic
     energy is the mean of the half-step values around the last force
@@ -384,8 +333,6 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int):
         return c, rec
 
     return lax.scan(outer, carry, None, length=n_outer)
-
-
 
 
 def advance_gauges(carry: Carry, params, geom, static, n_outer: int, n_inner: int, checkpoint: bool = True):

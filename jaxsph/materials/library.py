@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from . import units as U
+from .. import units as U
 from .eos import LinearPolynomial, MieGruneisen
-from .state import Material
+from .material import Material
 from .strength import ElasticPlastic, Fluid
 
 __all__ = ["LIBRARY", "MATERIAL_KEYS", "make_material"]

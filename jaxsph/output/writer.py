@@ -22,8 +22,8 @@ import h5py
 import jax
 import numpy as np
 
-from . import __version__
-from .integrate import particle_field
+from .. import __version__
+from .gauges import particle_field
 
 __all__ = ["RunWriter", "gauge_units", "provenance"]
 
@@ -165,8 +165,8 @@ class RunWriter:
 
     def _damage_outputs(self, res):
         """Bond damage and fragments into ``result.h5``; summary entries."""
-        from .damage import particle_damage
-        from .fragments import first_break_plane, fragments_of, mott_curve
+        from ..damage.bonds import particle_damage
+        from ..damage.fragments import first_break_plane, fragments_of, mott_curve
 
         sim = res.sim
         if sim.static.damage == "none":
@@ -282,7 +282,7 @@ class RunWriter:
             self._plot_damage(res, plt)
 
     def _plot_damage(self, res, plt):
-        from .damage import particle_damage
+        from ..damage.bonds import particle_damage
 
         sim = res.sim
         pd = np.asarray(particle_damage(sim.carry.state.D, sim.geom.mask))

@@ -1,0 +1,1 @@
+"""Contact between unbonded particles and rigid walls."""

@@ -1,0 +1,46 @@
+"""Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, SPEC §4).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .base import AbstractEOS
+
+__all__ = ["MieGruneisen"]
+
+
+class MieGruneisen(AbstractEOS):
+    """Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, SPEC §4).
+
+    ``μ = 1/J - 1``.  Compression (μ > 0)::
+
+        p = ρ0 C² μ [1 + (1 - γ0/2) μ - (a/2) μ²]
+            / [1 - (S1-1) μ - S2 μ²/(μ+1) - S3 μ³/(μ+1)²]²  + (γ0 + a μ) E
+
+    tension (μ < 0): ``p = ρ0 C² μ + (γ0 + a μ) E``.
+    """
+
+    rho0: jax.Array  # g/cm³
+    C: jax.Array  # bulk sound speed, cm/µs
+    S1: jax.Array
+    S2: jax.Array
+    S3: jax.Array
+    gamma0: jax.Array
+    a: jax.Array
+
+    def coefficients(self, J):
+        mu = 1.0 / J - 1.0
+        rc2 = self.rho0 * self.C**2
+        # Evaluate the compression branch at max(mu, 0) so that its gradient
+        # stays finite where the tension branch is selected.
+        mc = jnp.maximum(mu, 0.0)
+        num = rc2 * mc * (1.0 + (1.0 - 0.5 * self.gamma0) * mc - 0.5 * self.a * mc**2)
+        den = 1.0 - (self.S1 - 1.0) * mc - self.S2 * mc**2 / (mc + 1.0) - self.S3 * mc**3 / (mc + 1.0) ** 2
+        A = jnp.where(mu > 0, num / den**2, rc2 * mu)
+        B = self.gamma0 + self.a * mu
+        return A, B
+
+    def reference_bulk_modulus(self):
+        return self.rho0 * self.C**2

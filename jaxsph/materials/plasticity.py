@@ -1,0 +1,49 @@
+"""Strength (deviatoric) models and the radial return.
+
+A strength model gives the shear modulus ``G`` and the flow stress ``σ_y``;
+plasticity is von Mises with radial return (thesis §4.1, SPEC §4).  The return
+solves ``σ_trial - 3 G Δε_p - σ_y(ε_p + Δε_p, Δε_p/Δt) = 0`` with a fixed
+number of Newton steps (exact in one step for linear hardening), so it is
+jittable and differentiable and later models (Johnson–Cook, Steinberg–Guinan,
+MTS, PTW) only have to provide ``flow_stress``.
+
+Deviatoric stress is stored as a ``dim × dim`` block; in 1-D (uniaxial
+strain) and 2-D (plane strain) the missing components are implied by
+``tr s = 0`` (1-D: ``s_yy = s_zz = -s_xx/2``; 2-D: ``s_zz = -(s_xx + s_yy)``).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..sph.linalg import von_mises
+from .strength.base import AbstractStrength
+
+__all__ = ["radial_return"]
+
+
+def radial_return(model: AbstractStrength, s_trial, eps_p, J, dt):
+    """Return ``(s, eps_p_new, dep)`` after von Mises radial return.
+
+    ``s_trial [N, d, d]``; ``eps_p, J [N]``.  Newton on
+    ``f(Δ) = σ_eq_trial - 3GΔ - σ_y(ε_p + Δ, Δ/Δt)``.
+    """
+    G = model.shear_modulus(eps_p, J)
+    seq = von_mises(s_trial)
+    y0 = model.flow_stress(eps_p, jnp.zeros_like(eps_p), J)
+    plastic = seq > y0
+
+    def f(dep):
+        return seq - 3.0 * G * dep - model.flow_stress(eps_p + dep, dep / dt, J)
+
+    dep = jnp.zeros_like(eps_p)
+    for _ in range(model.newton_steps):
+        val, slope = jax.jvp(f, (dep,), (jnp.ones_like(dep),))
+        slope = jnp.where(slope < 0, slope, -1.0)
+        dep = jnp.maximum(dep - val / slope, 0.0)
+    dep = jnp.where(plastic, dep, 0.0)
+    y1 = model.flow_stress(eps_p + dep, dep / dt, J)
+    safe_seq = jnp.where(plastic, seq, 1.0)
+    scale = jnp.where(plastic, jnp.clip(y1 / safe_seq, 0.0, 1.0), 1.0)
+    return s_trial * scale[..., None, None], eps_p + dep, dep

@@ -1,0 +1,7 @@
+"""Strength (deviatoric) models: shear modulus and flow stress."""
+
+from .base import AbstractStrength
+from .elastic_plastic import ElasticPlastic
+from .fluid import Fluid
+
+__all__ = ["AbstractStrength", "ElasticPlastic", "Fluid"]

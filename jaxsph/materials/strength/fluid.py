@@ -1,0 +1,20 @@
+"""No strength (fluids, detonation products).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .base import AbstractStrength
+
+__all__ = ["Fluid"]
+
+
+class Fluid(AbstractStrength):
+    """No strength: ``G = 0``, ``σ_y = 0`` (deviatoric stress stays zero)."""
+
+    def shear_modulus(self, eps_p, J):
+        return jnp.zeros_like(eps_p)
+
+    def flow_stress(self, eps_p, eps_rate, J):
+        return jnp.zeros_like(eps_p)

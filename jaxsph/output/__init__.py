@@ -1,0 +1,1 @@
+"""Run output: gauges, the run writer (HDF5, CSV, summary, plots)."""

@@ -1,0 +1,1 @@
+"""Solvers: Total-Lagrangian SPH kinematics and forces (``tlsph``)."""

@@ -1,0 +1,1 @@
+"""Time stepping: the pure step, the chunked scan and the Python driver."""
