@@ -53,17 +53,14 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _damage_params(dtype):
+def _damage_model(damage, dtype):
     """Σ = 1000 GPa: the damage code path runs every step (traction, growth,
     pair max, (1 - D)-weighted correction matrix, damage-weighted contact) but
     no bond breaks, so the step cost is comparable with the undamaged run
     (with breaking bonds the cost is that of the contact pairs they create)."""
-    import jax.numpy as jnp
+    from jaxsph import registry
 
-    from jaxsph.state import DamageParams
-    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
-    return DamageParams(spall_strength=f(10.0), d_crit=f(0.007), steps_to_failure=f(20.0), width=f(0.02),
-                        area=f(1.0), theta=f(3.14159))
+    return registry.damage_from(damage, dtype=dtype, spall_strength=10.0, d_crit=0.007)
 
 
 def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: str = "none") -> dict:
@@ -76,7 +73,8 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
 
     import jaxsph  # noqa: F401,E402  (enables float64)
     from jaxsph import builder, materials
-    from jaxsph.time.step import advance, initial_contact_list
+    from jaxsph.time.scan import advance
+    from jaxsph.time.step import initial_contact_list
 
     dtype = {"float32": jnp.float32, "float64": jnp.float64}[dtype_name]
     side = max(2, int(round(n_target ** (1.0 / 3.0))))
@@ -86,8 +84,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
 
     t0 = time.perf_counter()
     sim = builder.assemble([builder.Body("cu", X, SPACING, 0, (0.0, 0.0, 0.0))], (cu,),
-                           dim=3, dtype=dtype, gauges=[], damage=damage,
-                           damage_params=_damage_params(dtype) if damage != "none" else None)
+                           dim=3, dtype=dtype, gauges=[], damage=_damage_model(damage, dtype))
     jax.block_until_ready(sim.carry)
     build_s = time.perf_counter() - t0
     rss_build = _rss_mb()

@@ -8,7 +8,7 @@ everything that must not change under ``grad``: Δt, the contact-list and
 cell capacities, the static configuration.  ``model.trace(theta)`` then
 returns the full ``pmma_3`` trace (GPa) on ``model.time`` (µs), the part
 after ``t_split`` from a checkpointed ``lax.scan``
-(:func:`jaxsph.time.step.advance_gauges`), differentiable in ``theta``:
+(:func:`jaxsph.time.scan.advance` with ``gauges_only``), differentiable in ``theta``:
 
 - ``spall_strength`` (GPa), ``d_crit`` (cm), and any other leaf reachable by
   a name in :data:`PARAM_PATHS`.
@@ -27,7 +27,7 @@ import numpy as np
 
 from jaxsph import api
 from jaxsph.time import driver
-from jaxsph.time.step import advance_gauges
+from jaxsph.time.scan import advance
 
 __all__ = ["SpallModel", "PARAM_PATHS", "CalibrationError"]
 
@@ -39,7 +39,7 @@ class CalibrationError(RuntimeError):
 # name -> (getter on Params, scale from the user unit to internal units, unit)
 PARAM_PATHS = {
     "spall_strength": (lambda p: p.damage.spall_strength, 0.01, "GPa"),  # GPa -> Mbar
-    "d_crit": (lambda p: p.damage.d_crit, 1.0, "cm"),
+    "d_crit": (lambda p: p.damage.law.d_crit, 1.0, "cm"),
 }
 
 
@@ -98,8 +98,8 @@ class SpallModel:
 
     def _run(self, theta):
         p = self.params_with(theta)
-        carry, g = advance_gauges(self.sim.carry, p, self.sim.geom, self.sim.static, self.n_outer, self.n_inner,
-                                  self.checkpoint)
+        carry, g = advance(self.sim.carry, p, self.sim.geom, self.sim.static, self.n_outer, self.n_inner,
+                           gauges_only=True, checkpoint=self.checkpoint)
         y = jnp.concatenate([jnp.asarray(self.y_pre, g.dtype), 100.0 * g[:, self.gauge_index]])
         return y, carry.clist.overflow
 

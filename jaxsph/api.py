@@ -72,6 +72,8 @@ def build(cfg: dict):
     sim = get_problem(cfg.get("problem", "panov")).build(res)
     sim.meta["problem"] = cfg.get("problem", "panov")
     sim.meta["resolved"] = res
+    if "damage.model" in res:
+        sim.meta["damage_model"] = res["damage.model"]
     return sim
 
 

@@ -5,7 +5,9 @@ spacing ``ℓ`` with a material and an initial velocity.  :func:`assemble`
 orders particles body by body (each body is a contiguous slice, so the
 constitutive update runs per material without gathers), builds bonds and
 ghosts, kernel gradients, the time step, contact capacities and gauges, and
-returns a :class:`Simulation`.
+returns a :class:`Simulation`.  Model choices arrive as objects (a damage
+model, contact constants, hourglass control — see ``jaxsph.registry``);
+strings and validation belong to the config boundary.
 """
 
 from __future__ import annotations
@@ -17,13 +19,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .boundaries.contact import Contact
+from .damage.area import normalised_area
+from .damage.base import AbstractDamage, NoDamage
+from .solvers import tlsph as _tl
 from .sph import bonds as _bonds
 from .sph import ghosts as _ghosts
 from .sph.kernels import make_kernel
-from .state import DamageParams, Geometry, Ledger, Params, State, Static
-from .time.step import Carry, Errors, initial_contact_list
+from .state import Geometry, Ledger, Params, State, Static
+from .time.checks import Errors
+from .time.step import Carry, initial_contact_list
 
-__all__ = ["Body", "Gauge", "Simulation", "assemble", "lattice_block"]
+__all__ = ["Body", "Gauge", "Numerics", "Simulation", "assemble", "lattice_block"]
 
 
 @dataclasses.dataclass
@@ -46,6 +53,22 @@ class Gauge:
     particles: np.ndarray
     field: str = "stress_xx"
     weights: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Numerics:
+    """SPH numerics: kernel, ``h = h_factor · spacing``, Courant number, bulk
+    viscosity (DYNA Q1, Q2), corrected gradients, contact skin (in units of
+    the largest spacing), the thesis' "lock transverse motion" option."""
+
+    kernel: str = "cubic"
+    h_factor: float = 1.3
+    cfl: float = 0.3
+    q1: float = 1.5
+    q2: float = 0.06
+    correction: bool = True
+    contact_skin: float = 0.5
+    lock_transverse: bool = False
 
 
 @dataclasses.dataclass
@@ -83,66 +106,144 @@ def lattice_block(lo, hi, spacing, dim):
     return np.stack([g.ravel() for g in grid], axis=1)
 
 
-def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
-             q1=1.5, q2=0.06, hourglass=0.0, contact=True, contact_stiffness=1.0,
-             contact_q1=1.5, contact_q2=0.06, correction=True, symmetry_planes=(),
-             walls=(), velocity_bcs=(), gauges=(), damage="none", damage_params=None,
-             lock_transverse=False, dtype=jnp.float64, dt=None, contact_skin=0.5, output_dt=None,
-             damage_initiation="normal", damage_area="normalised", damage_break="none", damage_smooth=False, damage_volume="bond", damage_gate="flag", damage_softening="connectivity", contact_rest="spacing", damage_scatter=0.0, damage_seed=0,
-             damage_region=None):
+def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDamage = NoDamage(),
+             contact: Contact | None = None, particle_contact=True, hourglass=None, symmetry_planes=(), walls=(),
+             velocity_bcs=(), gauges=(), damage_region=None, strength_scatter=0.0, scatter_seed=0,
+             dtype=jnp.float64, dt=None, output_dt=None):
     """Build a :class:`Simulation`.
 
-    ``velocity_bcs``: list of ``(particle_indices, axis, value)`` prescribed
-    velocity components (value in cm/µs; 0 fixes the component).
+    ``damage``: the fracture model (:class:`~jaxsph.damage.NoDamage` by
+    default; ``jaxsph.registry.damage_from`` makes one).  ``contact``:
+    penalty constants of particle contact and walls (default
+    ``Contact(1, 1.5, 0.06)``); ``particle_contact`` switches the particle
+    contact search.  ``hourglass``: a :class:`~jaxsph.solvers.tlsph.Hourglass`
+    or ``None``.  ``velocity_bcs``: list of ``(particle_indices, axis, value)``
+    prescribed velocity components (value in cm/µs; 0 fixes the component).
     ``walls``: list of ``(point [d], normal [d])`` rigid planes.
-    ``dt``: override the CFL time step (µs).  ``damage_region``: optional
-    ``[N]`` bool (particle order = bodies concatenated); only bonds with both
-    ends inside may be damaged.  ``damage_scatter``: relative standard
-    deviation of a seeded (``damage_seed``) per-bond multiplier of the spall
-    strength (flaws; clipped to [0.5, 1.5]; the same on both copies of a
-    bond).  ``output_dt``: if given, the
-    CFL step is shortened (never lengthened) so that it divides it exactly.
+    ``damage_region``: optional ``[N]`` bool (particle order = bodies
+    concatenated); only bonds with both ends inside may be damaged.
+    ``strength_scatter``: relative standard deviation of a seeded
+    (``scatter_seed``) per-bond multiplier of the spall strength (flaws;
+    clipped to [0.5, 1.5]; the same on both copies of a bond).  ``dt``:
+    override the CFL time step (µs).  ``output_dt``: if given, the CFL step is
+    shortened (never lengthened) so that it divides it exactly.
     """
-    from .damage.bonds import AREAS, BREAKS, INITIATIONS, LAWS
-    for name, val, ok in (("damage", damage, LAWS), ("damage_initiation", damage_initiation, INITIATIONS),
-                          ("damage_area", damage_area, AREAS), ("damage_break", damage_break, BREAKS),
-                          ("damage_volume", damage_volume, ("bond", "particles")),
-                          ("damage_gate", damage_gate, ("flag", "traction")),
-                          ("damage_softening", damage_softening, ("connectivity", "stress", "reference")),
-                          ("contact_rest", contact_rest, ("spacing", "at-damage"))):
-        if val not in ok:
-            raise ValueError(f"{name} = {val!r}: expected one of {', '.join(ok)}")
-    if damage_break.startswith("bond-break") and dim != 1:
-        raise ValueError(f"damage_break = {damage_break!r} is 1-D only (thesis §8.4.1.2); dim = {dim}")
-    kern = make_kernel(kernel, dim)
+    contact = Contact(stiffness=1.0, q1=1.5, q2=0.06) if contact is None else contact
+    damage.check(dim)
+    kern = make_kernel(numerics.kernel, dim)
     X = np.concatenate([b.X for b in bodies]).astype(float)
     n = len(X)
     spacing = np.concatenate([np.full(len(b.X), b.spacing) for b in bodies])
     body = np.concatenate([np.full(len(b.X), k) for k, b in enumerate(bodies)])
-    h = h_factor * spacing
-    slices, start = [], 0
-    for b in bodies:
-        slices.append((start, start + len(b.X), int(b.material)))
-        start += len(b.X)
-
+    slices = _body_slices(bodies)
+    h = numerics.h_factor * spacing
     ghosts = _ghosts.make_ghosts(X, tuple(symmetry_planes), band=kern.kappa * h.max() * 1.0001) \
         if symmetry_planes else _ghosts.no_ghosts(dim)
     table = _bonds.build_bonds(X, h, body, kern.kappa, ghosts)
     se = np.concatenate([spacing, spacing[ghosts.src]])
-    he = np.concatenate([h, h[ghosts.src]])
     V0 = se**dim
     rho_b = np.array([float(materials[b.material].rho0) for b in bodies])
-    rho0 = rho_b[body]
-    mass = rho0 * V0[:n]
+    mass = rho_b[body] * V0[:n]
+    K_c, rho_c, c_c, dt = _moduli_and_time_step(bodies, materials, body, ghosts, spacing, numerics.cfl, dt, output_dt)
 
-    # reference kernel gradients (float64 at set-up)
+    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    i32 = lambda a: jnp.asarray(a, jnp.int32)  # noqa: E731
+    bond = _bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
+                          strength_scatter, scatter_seed)
+    bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
+    gidx, gw = _gauge_arrays(gauges)
+    sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
+    geom = Geometry(
+        X=f(X), mass=f(mass), spacing=f(se), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
+        body_e=i32(np.concatenate([body, body[ghosts.src]])),
+        ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
+        nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
+        partner_slot=i32(table.partner_slot), nbr_sign=f(sign_e[table.nbr]), dX=f(table.dX),
+        **{k: f(v) for k, v in bond.items()},
+        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(bond["grad0"])),
+        bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
+        gauge_idx=i32(gidx), gauge_w=f(gw),
+    )
+    # reference correction (used as is while no bond can break)
+    L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), numerics.correction)
+    geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
+    params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
+                    contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
+    state, v0 = _initial_state(bodies, slices, materials, n, dim, table.K, dtype)
+    static = Static(
+        dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=numerics.correction,
+        contact=particle_contact, contact_capacity=8, cell_capacity=_cell_capacity(se, numerics.contact_skin, dim),
+        contact_skin=numerics.contact_skin, hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))),
+        gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
+    )
+    # measure the contact-list occupancy at t = 0 and allocate with margin
+    probe = initial_contact_list(state, geom, static, capacity=max(64, 4 * table.K))
+    cap = int(probe.max_count) + max(8, int(0.5 * int(probe.max_count)))
+    static = dataclasses.replace(static, contact_capacity=cap)
+    carry = Carry(state=state, clist=initial_contact_list(state, geom, static), errors=Errors.none(dtype),
+                  step=jnp.asarray(0, jnp.int32))
+    meta = {
+        "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": int(table.mask[:, :].sum()),
+        "bond_slots": table.K, "dt_us": float(dt), "dim": dim, "kernel": numerics.kernel,
+        "h_factor": numerics.h_factor,
+        "bodies": [{"name": b.name, "n": len(b.X), "slice": s_[:2]} for b, s_ in zip(bodies, slices)],
+        "contact_capacity": cap, "dtype": jnp.dtype(dtype).name,
+        "initial_energy": float(0.5 * np.sum(mass[:, None] * v0**2)),
+    }
+    return Simulation(carry=carry, params=params, geom=geom, static=static, gauges=list(gauges),
+                      bodies=list(bodies), meta=meta)
+
+
+def _cast(tree, dtype):
+    """Floating leaves of a model tree (python floats included) to ``dtype``."""
+    def one(a):
+        if isinstance(a, (jax.Array, np.ndarray, float)) and jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating):
+            return jnp.asarray(a, dtype)
+        return a
+    return jax.tree_util.tree_map(one, tree)
+
+
+def _body_slices(bodies):
+    slices, start = [], 0
+    for b in bodies:
+        slices.append((start, start + len(b.X), int(b.material)))
+        start += len(b.X)
+    return slices
+
+
+def _moduli_and_time_step(bodies, materials, body, ghosts, spacing, cfl, dt, output_dt):
+    """Contact moduli per extended particle and the CFL time step (µs), from
+    the reference-state longitudinal modulus ``K + 4G/3``."""
+    from .materials.point import MaterialPoint
+
+    z, one = jnp.zeros(()), jnp.ones(())
+    pt0 = MaterialPoint(eps_p=z, rate=z, J=one, E=z, p=z)
+    rho_b = np.array([float(materials[b.material].rho0) for b in bodies])
+    Kb = np.array([float(materials[b.material].eos.reference_bulk_modulus()) for b in bodies])
+    Gb = np.array([float(materials[b.material].strength.shear_modulus(pt0)) for b in bodies])
+    Kl = Kb + 4.0 / 3.0 * Gb
+    c0 = np.sqrt(Kl / rho_b)
+    if dt is None:
+        dt = cfl * float(np.min(spacing / c0[body]))
+        if output_dt:
+            dt = output_dt / math.ceil(output_dt / dt - 1e-9)
+    rho0 = rho_b[body]
+    K_c = np.concatenate([Kl[body], Kl[body][ghosts.src]])
+    rho_c = np.concatenate([rho0, rho0[ghosts.src]])
+    return K_c, rho_c, np.sqrt(K_c / rho_c), dt
+
+
+def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, scatter, seed):
+    """Reference kernel gradients and values, Swegle and normalised areas, the
+    damage region and the per-bond strength multiplier (float64 numpy)."""
+    he = np.concatenate([h, h[ghosts.src]])
+    V0 = se**dim
     hij = 0.5 * (h[:, None] + he[table.nbr])
     dXij = -table.dX  # X_i - X_j
     g = np.asarray(kern.grad(jnp.asarray(dXij), jnp.asarray(hij)))
     g = np.where(table.mask[..., None], g, 0.0)
     w0 = np.where(table.mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1), jnp.asarray(hij))), 0.0)
     area0 = V0[:n, None] * V0[table.nbr] * np.linalg.norm(g, axis=-1)
-    from .damage.bonds import normalised_area
     rij = np.linalg.norm(table.dX, axis=-1)
     area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[:n, None]),
                                            jnp.asarray(se[table.nbr]), dim, kernel))
@@ -151,30 +252,20 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
     region_e = np.concatenate([region, region[ghosts.src]])
     bond_region = (region[:, None] & region_e[table.nbr] & table.mask).astype(float)
     strength_scale = np.ones(table.mask.shape)
-    if damage_scatter > 0:
-        rng = np.random.default_rng(damage_seed)
-        raw = np.clip(1.0 + damage_scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
+    if scatter > 0:
+        rng = np.random.default_rng(seed)
+        raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
         # one value per bond: the copy in the lower (row, slot) position wins
         pr, ps = table.partner_row, table.partner_slot
         rows = np.arange(n)[:, None] * np.ones_like(ps)
         first = (rows < pr) | ((rows == pr) & (np.arange(ps.shape[1])[None, :] <= ps))
         strength_scale = np.where(first, raw, raw[pr, ps])
         strength_scale = np.where(table.mask, strength_scale, 1.0)
+    return dict(grad0=g, w0=w0, area0=area0, area_norm=area_norm, damage_region=bond_region,
+                strength_scale=strength_scale)
 
-    # moduli at the reference state: time step and contact springs
-    Kb = np.array([float(materials[b.material].eos.reference_bulk_modulus()) for b in bodies])
-    Gb = np.array([float(materials[b.material].strength.shear_modulus(jnp.zeros(()), jnp.ones(()))) for b in bodies])
-    Kl = Kb + 4.0 / 3.0 * Gb
-    c0 = np.sqrt(Kl / rho_b)
-    if dt is None:
-        dt = cfl * float(np.min(spacing / c0[body]))
-        if output_dt:
-            dt = output_dt / math.ceil(output_dt / dt - 1e-9)
-    K_c = np.concatenate([Kl[body], Kl[body][ghosts.src]])
-    rho_c = np.concatenate([rho0, rho0[ghosts.src]])
-    c_c = np.sqrt(K_c / rho_c)
 
-    # boundary conditions
+def _boundary_arrays(n, dim, velocity_bcs, walls):
     bc_mask = np.zeros((n, dim), bool)
     bc_value = np.zeros((n, dim))
     for idx, axis, value in velocity_bcs:
@@ -182,8 +273,10 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         bc_value[idx, axis] = value
     wp = np.array([w[0] for w in walls], float).reshape(-1, dim)
     wn = np.array([np.asarray(w[1], float) / np.linalg.norm(w[1]) for w in walls]).reshape(-1, dim)
+    return bc_mask, bc_value, wp, wn
 
-    # gauges
+
+def _gauge_arrays(gauges):
     P = max([len(gg.particles) for gg in gauges], default=1)
     gidx = np.zeros((len(gauges), P), int)
     gw = np.zeros((len(gauges), P))
@@ -194,76 +287,35 @@ def assemble(bodies, materials, *, dim, kernel="cubic", h_factor=1.3, cfl=0.3,
         w_ = np.full(len(p_), 1.0 / len(p_)) if gg.weights is None else np.asarray(gg.weights) / np.sum(gg.weights)
         gidx[k, : len(p_)] = p_
         gw[k, : len(p_)] = w_
+    return gidx, gw
 
-    sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
-    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
-    i32 = lambda a: jnp.asarray(a, jnp.int32)  # noqa: E731
-    geom = Geometry(
-        X=f(X), mass=f(mass), spacing=f(se), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
-        body_e=i32(np.concatenate([body, body[ghosts.src]])),
-        ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
-        nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), nbr_sign=f(sign_e[table.nbr]), dX=f(table.dX), grad0=f(g),
-        w0=f(w0), area0=f(area0), area_norm=f(area_norm), damage_region=f(bond_region),
-        strength_scale=f(strength_scale),
-        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(g)),
-        bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
-        gauge_idx=i32(gidx), gauge_w=f(gw),
-    )
-    # reference correction (used as is while no bond can break)
-    from .solvers import tlsph as _tl
-    L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), correction)
-    geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
-    if damage_params is None:
-        damage_params = DamageParams(spall_strength=f(0.012), d_crit=f(0.007),
-                                     steps_to_failure=f(20.0), width=f(1e-4), area=f(1.0), theta=f(np.pi))
-    cast = lambda tree: jax.tree_util.tree_map(  # noqa: E731
-        lambda a: jnp.asarray(a, dtype) if isinstance(a, (jax.Array, np.ndarray, float)) and jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, tree)
-    params = Params(
-        materials=cast(tuple(materials)), dt=f(dt), q1=f(q1), q2=f(q2), hourglass=f(hourglass),
-        contact_stiffness=f(contact_stiffness), contact_q1=f(contact_q1), contact_q2=f(contact_q2),
-        damage=cast(damage_params),
-    )
-    K = table.K
+
+def _initial_state(bodies, slices, materials, n, dim, K, dtype):
     v0 = np.zeros((n, dim))
     for b, (a_, b_, _) in zip(bodies, slices):
         if len(b.velocity):
             vb = np.asarray(b.velocity, float)
             v0[a_:b_] = vb[..., :dim]  # one velocity [d] or one per particle [n, d]
+    history = {}
+    for a_, b_, mi in slices:
+        for name in type(materials[mi].strength).history:
+            history.setdefault(name, np.zeros(n))[a_:b_] = np.asarray(
+                materials[mi].strength.initial_history(name, b_ - a_, jnp.float64))
     z = jnp.zeros((), dtype)
     state = State(
-        t=z, u=jnp.zeros((n, dim), dtype), v=f(v0), s=jnp.zeros((n, dim, dim), dtype),
+        t=z, u=jnp.zeros((n, dim), dtype), v=jnp.asarray(v0, dtype), s=jnp.zeros((n, dim, dim), dtype),
         p=jnp.zeros(n, dtype), q=jnp.zeros(n, dtype), E=jnp.zeros(n, dtype),
         eps_p=jnp.zeros(n, dtype), F=jnp.broadcast_to(jnp.eye(dim, dtype=dtype), (n, dim, dim)),
         d=jnp.zeros((n, dim, dim), dtype), D=jnp.zeros((n, K), dtype), flag=jnp.zeros((n, K), dtype),
         S=jnp.zeros((n, K), dtype), t_break=jnp.full((n, K), jnp.inf, dtype),
-        l_touch=jnp.full((n, K), jnp.inf, dtype),
-        ledger=Ledger(z, z, z),
+        l_touch=jnp.full((n, K), jnp.inf, dtype), ledger=Ledger(z, z, z),
+        history={k: jnp.asarray(v, dtype) for k, v in history.items()},
     )
-    ne = n + ghosts.n
-    r_search = (1.0 + contact_skin) * se.max()
+    return state, v0
+
+
+def _cell_capacity(se, skin, dim):
     # particles per cell of size r_search (at most ceil(r/ℓ)^d on the lattice),
     # twice for compression and a hash collision; the driver doubles it on overflow
-    cell_cap = 2 * int(math.ceil(r_search / se.min())) ** dim + 8
-    static = Static(
-        dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=correction,
-        contact=contact, contact_capacity=8, cell_capacity=cell_cap, contact_skin=contact_skin,
-        hash_size=1 << max(4, int(math.ceil(math.log2(8 * ne)))), hourglass=bool(hourglass > 0),
-        damage=damage, initiation=damage_initiation, area=damage_area, break_criterion=damage_break,
-        smooth=damage_smooth, damage_volume=damage_volume, damage_gate=damage_gate, softening=damage_softening, contact_rest=contact_rest, gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=lock_transverse,
-    )
-    # measure the contact-list occupancy at t = 0 and allocate with margin
-    probe = initial_contact_list(state, geom, static, capacity=max(64, 4 * K))
-    cap = int(probe.max_count) + max(8, int(0.5 * int(probe.max_count)))
-    static = dataclasses.replace(static, contact_capacity=cap)
-    clist = initial_contact_list(state, geom, static)
-    carry = Carry(state=state, clist=clist, errors=Errors.none(dtype), step=jnp.asarray(0, jnp.int32))
-    meta = {
-        "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": int(table.mask[:, :].sum()),
-        "bond_slots": K, "dt_us": float(dt), "dim": dim, "kernel": kernel, "h_factor": h_factor,
-        "bodies": [{"name": b.name, "n": len(b.X), "slice": s_[:2]} for b, s_ in zip(bodies, slices)],
-        "contact_capacity": cap, "dtype": jnp.dtype(dtype).name,
-        "initial_energy": float(0.5 * np.sum(mass[:, None] * v0**2)),
-    }
-    return Simulation(carry=carry, params=params, geom=geom, static=static, gauges=list(gauges),
-                      bodies=list(bodies), meta=meta)
+    r_search = (1.0 + skin) * se.max()
+    return 2 * int(math.ceil(r_search / se.min())) ** dim + 8

@@ -21,35 +21,29 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .boundaries.contact import Contact
+from .damage.base import AbstractDamage
 from .materials.material import Material
+from .solvers.tlsph import Hourglass
 
-__all__ = ["Material", "DamageParams", "Params", "Geometry", "Static", "State", "Ledger"]
-
-
-class DamageParams(eqx.Module):
-    """Bond-damage constants (used by the fracture model; inert when
-    ``Static.damage == "none"``)."""
-
-    spall_strength: jax.Array  # Σ, Mbar
-    d_crit: jax.Array  # cm
-    steps_to_failure: jax.Array  # linear law
-    width: jax.Array  # relative smoothing width of the differentiable mode (used when Static.smooth)
-    area: jax.Array  # cm², the constant normalising area (damage.area = "constant")
-    theta: jax.Array  # rad, full cone angle of the angular bond-break criterion
+__all__ = ["Params", "Geometry", "Static", "State", "Ledger"]
 
 
 class Params(eqx.Module):
-    """Differentiable constants."""
+    """Differentiable constants and the model objects that carry them.
+
+    Every model is a final class chosen once at set-up (``jaxsph.registry``);
+    its constants are array leaves, so ``jax.grad`` with respect to any of
+    them works (e.g. ``params.damage.spall_strength``,
+    ``params.damage.law.d_crit``)."""
 
     materials: tuple[Material, ...]
     dt: jax.Array  # µs, fixed for a run
     q1: jax.Array  # quadratic bulk viscosity coefficient (DYNA Q1)
     q2: jax.Array  # linear bulk viscosity coefficient (DYNA Q2)
-    hourglass: jax.Array  # Ganzenmüller α (0 = off)
-    contact_stiffness: jax.Array  # multiplier on the impedance-matched spring
-    contact_q1: jax.Array  # contact damping, quadratic
-    contact_q2: jax.Array  # contact damping, linear
-    damage: DamageParams
+    contact: Contact  # penalty constants of particle contact and walls
+    damage: AbstractDamage  # NoDamage() or BondDamage(...)
+    hourglass: Hourglass | None = None  # Ganzenmüller control, None = off
 
 
 class Geometry(eqx.Module):
@@ -95,28 +89,20 @@ class Geometry(eqx.Module):
 
 
 class Static(eqx.Module):
-    """Hashable, compile-time configuration."""
+    """Hashable, compile-time configuration: counts, dimension, capacities,
+    numerical flags (changing them recompiles).  Model choices are not here:
+    they are the classes in :class:`Params`."""
 
     dim: int = eqx.field(static=True)
     n: int = eqx.field(static=True)
     n_ghost: int = eqx.field(static=True)
     body_slices: tuple = eqx.field(static=True)  # ((start, stop, material_index), ...)
-    correction: bool = eqx.field(static=True, default=True)
-    contact: bool = eqx.field(static=True, default=True)
+    correction: bool = eqx.field(static=True, default=True)  # corrected kernel gradients
+    contact: bool = eqx.field(static=True, default=True)  # particle contact (the current-configuration search)
     contact_capacity: int = eqx.field(static=True, default=16)
     cell_capacity: int = eqx.field(static=True, default=8)
     contact_skin: float = eqx.field(static=True, default=0.5)  # in units of the max spacing
     hash_size: int = eqx.field(static=True, default=1024)
-    hourglass: bool = eqx.field(static=True, default=False)
-    damage: str = eqx.field(static=True, default="none")
-    initiation: str = eqx.field(static=True, default="normal")
-    area: str = eqx.field(static=True, default="normalised")
-    break_criterion: str = eqx.field(static=True, default="none")
-    smooth: bool = eqx.field(static=True, default=False)
-    damage_volume: str = eqx.field(static=True, default="bond")  # "bond" or "particles" (rate law's dV)
-    contact_rest: str = eqx.field(static=True, default="spacing")  # or "at-damage"
-    softening: str = eqx.field(static=True, default="connectivity")  # or "stress": force × (1 - D) again (CDM)
-    damage_gate: str = eqx.field(static=True, default="flag")  # growth while flagged ("flag") or while T > Σ ("traction")
     gauge_fields: tuple = eqx.field(static=True, default=())
     lock_transverse: bool = eqx.field(static=True, default=False)
 
@@ -152,6 +138,7 @@ class State(eqx.Module):
     t_break: jax.Array  # [N, K] time the bond broke (µs; +inf while it holds)
     l_touch: jax.Array  # [N, K] bond length when it first took damage (cm; +inf before; contact.rest_length)
     ledger: Ledger
+    history: dict = eqx.field(default_factory=dict)  # name -> [N], per-material history a model declares
 
     @property
     def J(self):

@@ -7,9 +7,11 @@ import pytest
 from conftest import arrival
 from hugoniot import hugoniot_state
 from jaxsph import builder, materials
+from jaxsph.boundaries.contact import Contact
 from jaxsph.builder import Body, Gauge
+from jaxsph.solvers.tlsph import Hourglass
 from jaxsph.time.driver import run
-from jaxsph.time.step import advance
+from jaxsph.time.scan import advance
 from jaxsph.materials import LIBRARY
 
 CU = LIBRARY["ofhc_copper"]
@@ -32,8 +34,8 @@ def test_rigid_wall_elastic_bar():
     dx, L, v = 0.005, 0.5, 2e-4  # cm, cm, cm/us
     X = builder.lattice_block([0.0], [L], dx, 1)
     # no viscosity, no contact damping: an elastic bar on a conservative wall spring
-    sim = builder.assemble([Body("bar", X, dx, 0, (-v,))], (_cu(),), dim=1, q1=0.0, q2=0.0,
-                           contact_q1=0.0, contact_q2=0.0,
+    sim = builder.assemble([Body("bar", X, dx, 0, (-v,))], (_cu(),), dim=1,
+                           numerics=builder.Numerics(q1=0.0, q2=0.0), contact=Contact(1.0, 0.0, 0.0),
                            walls=[([0.0], [1.0])], gauges=[Gauge("near", np.array([10]))], output_dt=0.005)
     res = run(sim, 3.0, 0.005)
     K = CU["rho0"] * (CU["C"] * 1e-3) ** 2
@@ -79,8 +81,9 @@ def _hourglass_block(alpha):
     # a checkerboard velocity: the classic zero-energy pattern of particle methods
     v = np.zeros_like(X)
     v[:, 0] = 1e-3 * (-1.0) ** (ij[:, 0] + ij[:, 1])
-    sim = builder.assemble([Body("b", X, dx, 0)], (_cu(),), dim=2, hourglass=alpha, q1=0.0, q2=0.0,
-                           contact=False)
+    sim = builder.assemble([Body("b", X, dx, 0)], (_cu(),), dim=2,
+                           hourglass=Hourglass(alpha) if alpha > 0 else None,
+                           numerics=builder.Numerics(q1=0.0, q2=0.0), particle_contact=False)
     st = sim.state
     st = type(st)(**{**st.__dict__, "v": jnp.asarray(v)})
     carry = type(sim.carry)(state=st, clist=sim.carry.clist, errors=sim.carry.errors, step=sim.carry.step)

@@ -5,17 +5,19 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import builder, materials
-from jaxsph.damage import bonds as damage
+from jaxsph import builder, materials, registry
 from jaxsph.builder import Body
 from jaxsph.sph.ghosts import extended_positions
+from jaxsph.sph.linalg import det
 
 
-def _bar(law, **kw):
+def _bar(law, dim=1, **choices):
+    """A 6-particle copper bar with the damage model ``law`` and config-named
+    choices (``area="interaction"``, ``growth="traction"``, ...)."""
     cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
     dx = 0.005
-    X = builder.lattice_block([0.0], [6 * dx], dx, 1)
-    return builder.assemble([Body("bar", X, dx, 0)], (cu,), dim=1, damage=law, **kw)
+    X = builder.lattice_block([0.0] * dim, [6 * dx] * dim, dx, dim)
+    return builder.assemble([Body("bar", X, dx, 0)], (cu,), dim=dim, damage=registry.damage_from(law, **choices))
 
 
 def _loaded(sim, p, trd, D=0.0, S=0.0, flag=0.0):
@@ -30,11 +32,12 @@ def _loaded(sim, p, trd, D=0.0, S=0.0, flag=0.0):
 
 def _update(sim, st):
     x = sim.geom.X + st.u
-    return damage.update(st, sim.geom, sim.params, sim.static, extended_positions(x, sim.geom), x)[:3]
+    return sim.params.damage.update(st, sim.geom, sim.params, sim.static, extended_positions(x, sim.geom), x,
+                                    det(st.F))[:3]
 
 
 def test_flag_only_above_spall_strength():
-    sim = _bar("cochran-banner-thesis", damage_area="interaction")
+    sim = _bar("cochran-banner-thesis", area="interaction")
     sig = float(sim.params.damage.spall_strength)
     for p, expect in ((-0.99 * sig, 0.0), (-1.01 * sig, 1.0)):
         D, flag, S = _update(sim, _loaded(sim, p, 0.1))
@@ -46,7 +49,7 @@ def test_flag_only_above_spall_strength():
 
 def test_thesis_cochran_banner_one_step():
     """ΔD = (dV/|A| / D_crit)^{2/3}, dV = Δt/2 (V_i + V_j) tr d (flagged bond)."""
-    sim = _bar("cochran-banner-thesis", damage_area="interaction")
+    sim = _bar("cochran-banner-thesis", area="interaction")
     trd = 0.05
     st = _loaded(sim, -0.02, trd)
     D, flag, S = _update(sim, st)
@@ -54,7 +57,7 @@ def test_thesis_cochran_banner_one_step():
     dt = float(sim.params.dt)
     V = float(g.V0[0])
     A = np.where(np.asarray(g.mask), np.asarray(g.area0), 1.0)
-    expect = ((dt * V * trd) / A / float(sim.params.damage.d_crit)) ** (2 / 3)
+    expect = ((dt * V * trd) / A / float(sim.params.damage.law.d_crit)) ** (2 / 3)
     m = np.asarray(g.mask)
     np.testing.assert_allclose(np.asarray(D)[m], np.minimum(expect[m], 1.0), rtol=1e-12)
 
@@ -66,7 +69,7 @@ def test_accumulated_cochran_banner_is_step_invariant():
     trd = 0.02
     out = {}
     for law in ("cochran-banner-volume", "cochran-banner-thesis"):
-        sim = _bar(law, damage_area="interaction")
+        sim = _bar(law, area="interaction")
         full = _update(sim, _loaded(sim, -0.02, trd))[0]
         half = dataclasses.replace(sim, params=dataclasses.replace(sim.params, dt=sim.params.dt / 2))
         D1, f1, S1 = _update(half, _loaded(half, -0.02, trd))
@@ -88,7 +91,7 @@ def test_linear_law_and_copies_equal():
 
 
 def test_damage_never_decreases_in_compression():
-    sim = _bar("cochran-banner-thesis", damage_area="interaction")
+    sim = _bar("cochran-banner-thesis", area="interaction")
     D0 = 0.3
     D, flag, S = _update(sim, _loaded(sim, 0.05, -0.1, D=D0, flag=1.0))
     m = np.asarray(sim.geom.mask)
@@ -105,7 +108,7 @@ def test_rate_cochran_banner_one_step_and_step_invariant():
     """Default rate form, hand calculation of one step:
     ΔD = Δt (ẇ/c̄)^{2/3} c̄/D_crit, ẇ = ½(V_i + V_j) tr d / A (particles' dV);
     two half steps give exactly the full step (no Δt in the rate)."""
-    sim = _bar("cochran-banner", damage_volume="particles")
+    sim = _bar("cochran-banner", volume="particles")
     trd = 0.02
     st = _loaded(sim, -0.02, trd)
     D, flag, S = _update(sim, st)
@@ -115,7 +118,7 @@ def test_rate_cochran_banner_one_step_and_step_invariant():
     A = np.where(m, np.asarray(g.area_norm), 1.0)
     c = float(g.c_c[0])
     wdot = float(g.V0[0]) * trd / A
-    expect = dt * (wdot / c) ** (2 / 3) * c / float(sim.params.damage.d_crit)
+    expect = dt * (wdot / c) ** (2 / 3) * c / float(sim.params.damage.law.d_crit)
     np.testing.assert_allclose(np.asarray(D)[m], expect[m], rtol=1e-12)
     half = dataclasses.replace(sim, params=dataclasses.replace(sim.params, dt=sim.params.dt / 2))
     D1, f1, S1 = _update(half, _loaded(half, -0.02, trd))
@@ -143,7 +146,7 @@ def test_rate_cochran_banner_bond_opening():
         A = np.where(m, np.asarray(g.area_norm), 1.0)
         c = float(g.c_c[0])
         wdot = float(g.V0[0]) * ldot_over_l / A
-        expect = dt * (wdot / c) ** (2 / 3) * c / float(sim.params.damage.d_crit)
+        expect = dt * (wdot / c) ** (2 / 3) * c / float(sim.params.damage.law.d_crit)
         np.testing.assert_allclose(np.asarray(D)[m], expect[m], rtol=1e-10)
 
 
@@ -152,7 +155,7 @@ def test_bond_break_criteria_1d():
     per side; other bonds untouched; not allowed outside 1-D."""
     import pytest
 
-    sims = {c: _bar("linear", damage_break=c) for c in ("bond-break-1", "bond-break-2", "bond-break-3")}
+    sims = {c: _bar("linear", **{"break": c}) for c in ("bond-break-1", "bond-break-2", "bond-break-3")}
     g = sims["bond-break-1"].geom
     i = 3  # an interior particle with two neighbours per side
     dx = np.asarray(g.dX[i, :, 0])
@@ -164,13 +167,11 @@ def test_bond_break_criteria_1d():
         sim = sims[crit]
         D0 = np.zeros(g.mask.shape)
         D0[i, start] = 1.0
-        out = np.asarray(damage._break_criteria(jnp.asarray(D0), sim.geom, sim.static, None, sim.params))
+        out = np.asarray(sim.params.damage.breaking.apply(jnp.asarray(D0), sim.geom, None))
         assert set(np.nonzero(out[i] >= 1.0)[0]) == expect, crit
         assert out[np.arange(len(out)) != i].max() == 0.0
     with pytest.raises(ValueError, match="1-D only"):
-        cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
-        X = builder.lattice_block([0.0, 0.0], [0.03, 0.03], 0.005, 2)
-        builder.assemble([Body("p", X, 0.005, 0)], (cu,), dim=2, damage="linear", damage_break="bond-break-1")
+        _bar("linear", dim=2, **{"break": "bond-break-1"})
 
 
 def test_traction_gate_stops_growth_below_spall_strength():
@@ -179,13 +180,13 @@ def test_traction_gate_stops_growth_below_spall_strength():
     step, so the hand value is exact)."""
     sig = None
     for gate, expect in (("flag", 1.0 / 20.0), ("traction", 0.0)):
-        sim = _bar("linear", damage_gate=gate)
+        sim = _bar("linear", growth=gate)
         sig = float(sim.params.damage.spall_strength)
         D, flag, S = _update(sim, _loaded(sim, -0.5 * sig, 0.0, flag=1.0))  # flagged earlier, T = Σ/2 now
         m = np.asarray(sim.geom.mask)
         np.testing.assert_allclose(np.asarray(D)[m], expect, rtol=1e-12)
         assert np.all(np.asarray(flag)[m] == 1.0)  # the flag stays history
-    sim = _bar("linear", damage_gate="traction")
+    sim = _bar("linear", growth="traction")
     D, _, _ = _update(sim, _loaded(sim, -1.01 * sig, 0.0))  # above Σ: grows as the flag law does
     np.testing.assert_allclose(np.asarray(D)[np.asarray(sim.geom.mask)], 1.0 / 20.0, rtol=1e-12)
 
@@ -202,7 +203,7 @@ def test_stress_softening_scales_a_uniformly_damaged_bar_by_one_minus_d():
     from jaxsph.time.step import step
 
     def end_force(softening, D):
-        sim = _bar("linear", damage_softening=softening)
+        sim = _bar("linear", softening=softening)
         st = sim.state
         n = st.u.shape[0]
         eps = 1e-3
@@ -235,7 +236,7 @@ def test_traction_gate_needs_both_ends_above_spall_strength():
     grows it only if *both* ends exceed Σ (a released particle next to a
     damaged zone is not eaten by the zone's effective stress)."""
     for gate, expect in (("flag", 1.0 / 20.0), ("traction", 0.0)):
-        sim = _bar("linear", damage_gate=gate)
+        sim = _bar("linear", growth=gate)
         sig = float(sim.params.damage.spall_strength)
         st = _loaded(sim, 0.0, 0.0)
         n = st.p.shape[0]

@@ -16,7 +16,7 @@ from jaxsph.builder import Body
 from jaxsph.damage.fragments import find_fragments, first_break_plane, fragments_of, mott_curve
 from jaxsph.time.step import Carry, step
 from jaxsph.materials import LIBRARY
-from jaxsph.state import DamageParams
+from jaxsph import registry
 
 CU = LIBRARY["ofhc_copper"]
 
@@ -27,12 +27,10 @@ def _pulled_bar(v_pull, law="linear", n_f=20.0, sigma=0.012):
     cu = materials.make_material("ofhc_copper", CU)
     dx = 0.005
     X = builder.lattice_block([0.0], [12 * dx], dx, 1)
-    f = lambda a: jnp.asarray(a, jnp.float64)  # noqa: E731
-    dp = DamageParams(spall_strength=f(sigma), d_crit=f(0.007), steps_to_failure=f(n_f), width=f(1e-4),
-                      area=f(1.0), theta=f(np.pi))
+    dm = registry.damage_from(law, spall_strength=sigma, d_crit=0.007, steps_to_failure=n_f)
     bcs = [(np.array([0, 1]), 0, -v_pull), (np.array([10, 11]), 0, v_pull)]
-    return builder.assemble([Body("bar", X, dx, 0)], (cu,), dim=1, damage=law, damage_params=dp,
-                            velocity_bcs=bcs, q1=0.0, q2=0.0)
+    return builder.assemble([Body("bar", X, dx, 0)], (cu,), dim=1, damage=dm, velocity_bcs=bcs,
+                            numerics=builder.Numerics(q1=0.0, q2=0.0))
 
 
 def _history(sim, n_steps):
@@ -279,13 +277,15 @@ def test_contact_rest_length_at_damage():
     contact at that distance (its rest length is the length at damage), and
     is pushed apart once it comes closer still; with the spacing as rest
     length it is pushed apart at once."""
-    from jaxsph import contact
+    from jaxsph.boundaries import contact
+    from jaxsph.boundaries.contact import Contact
 
     cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
     dx = 0.01
     X = np.array([[0.0], [dx]])
     for rest_mode in ("spacing", "at-damage"):
-        sim = builder.assemble([Body("a", X, dx, 0)], (cu,), dim=1, damage="linear", contact_rest=rest_mode)
+        sim = builder.assemble([Body("a", X, dx, 0)], (cu,), dim=1, damage=registry.damage_from("linear"),
+                               contact=Contact(1.0, 1.5, 0.06, rest_at_damage=rest_mode == "at-damage"))
         g, st = sim.geom, sim.state
         clist = sim.carry.clist
         for r, l_touch in ((0.97 * dx, 0.97 * dx), (0.95 * dx, 0.97 * dx)):
@@ -294,7 +294,7 @@ def test_contact_rest_length_at_damage():
             rest = contact.pair_bond_values(clist, lt, jnp.inf) if rest_mode == "at-damage" else None
             assert bool(jnp.any(clist.valid & (clist.slot >= 0)))  # the bonded pair is listed
             active = jnp.where(clist.valid, 1.0, 0.0)  # as if its bond were broken
-            fs, _, _ = contact.contact_force(x, jnp.zeros_like(x), clist, active, g, sim.params, 1, rest=rest)
+            fs, _, _ = contact.contact_force(x, jnp.zeros_like(x), clist, active, g, sim.params.contact, 1, rest=rest)
             pushed = float(fs[1, 0]) > 0
             expect = (rest_mode == "spacing") or r < l_touch
             assert pushed == expect, (rest_mode, r)

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import arrival, panov_run
 from jaxsph import api
-from jaxsph.time.step import advance
+from jaxsph.time.scan import advance
 
 T_WINDOW = 5.0  # µs after the pmma_3 arrival (issue #2)
 

@@ -21,7 +21,7 @@ import pytest
 
 from jaxsph import builder
 from jaxsph.materials import LinearPolynomial
-from jaxsph.time.step import advance
+from jaxsph.time.scan import advance
 from jaxsph.materials import Material
 from jaxsph.materials import Fluid
 
@@ -40,10 +40,12 @@ def test_tlsph_stable_in_tension(rel_volume, setup):
     edge = np.nonzero((ij.min(1) < 2) | (ij.max(1) > n - 3))[0]
     from jaxsph.sph.ghosts import SymmetryPlane
     if setup == "thesis":
-        kw = dict(correction=False, velocity_bcs=[(edge, 0, 0.0), (edge, 1, 0.0)])
+        kw = dict(numerics=builder.Numerics(q1=0.0, q2=0.0, correction=False),
+                  velocity_bcs=[(edge, 0, 0.0), (edge, 1, 0.0)])
     else:
-        kw = dict(symmetry_planes=[SymmetryPlane(a, w) for a in (0, 1) for w in (0.0, n * dx)])
-    sim = builder.assemble([builder.Body("b", X, dx, 0)], (mat,), dim=2, q1=0.0, q2=0.0, contact=False, **kw)
+        kw = dict(numerics=builder.Numerics(q1=0.0, q2=0.0),
+                  symmetry_planes=[SymmetryPlane(a, w) for a in (0, 1) for w in (0.0, n * dx)])
+    sim = builder.assemble([builder.Body("b", X, dx, 0)], (mat,), dim=2, particle_contact=False, **kw)
     centre = int(np.argmin(np.linalg.norm(X - n * dx / 2 - dx / 2, axis=1)))
     st = sim.state
     st = type(st)(**{**st.__dict__, "v": st.v.at[centre, 0].set(1e-10),

@@ -10,7 +10,7 @@ from jaxsph.solvers import tlsph
 from jaxsph.sph.ghosts import extend_vector
 from jaxsph.sph.ghosts import SymmetryPlane
 from jaxsph.sph.ghosts import extended_positions
-from jaxsph.time.step import advance
+from jaxsph.time.scan import advance
 
 
 def _block(dim, planes=False, dtype=jnp.float64, vel=None):
@@ -91,7 +91,7 @@ def test_contact_force_is_repulsive_only():
         x = g.X
         xe = extended_positions(x, g)
         act = contact.active_pairs(sim.carry.clist, ~g.mask)
-        fs, fd, pe = contact.contact_force(xe, jnp.zeros_like(xe), sim.carry.clist, act, g, sim.params, 1)
+        fs, fd, pe = contact.contact_force(xe, jnp.zeros_like(xe), sim.carry.clist, act, g, sim.params.contact, 1)
         fs = np.asarray(fs)[:, 0]  # particles: a0, a1 | b0, b1; a1 and b0 face each other
         assert fs[1] == pytest.approx(-fs[2], abs=1e-18)
         assert fs[0] == 0.0 and fs[3] == 0.0

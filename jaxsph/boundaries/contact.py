@@ -26,9 +26,26 @@ is booked in the ledger (the integrator takes the damper's work as
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 
-__all__ = ["active_pairs", "contact_force", "pair_bond_values", "wall_force"]
+__all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values"]
+
+
+class Contact(eqx.Module):
+    """Penalty contact constants (particle contact and walls).
+
+    ``stiffness`` multiplies the impedance-matched spring; ``q1``, ``q2`` are
+    the quadratic and linear damper coefficients (as bulk viscosity);
+    ``rest_at_damage``: a bonded pair's contact distance is the bond's length
+    when it first took damage (``contact.rest_length = at-damage``) instead
+    of the spacing."""
+
+    stiffness: jax.Array
+    q1: jax.Array
+    q2: jax.Array
+    rest_at_damage: bool = eqx.field(static=True, default=False)
 
 
 def active_pairs(clist, broken, damage=None):
@@ -56,7 +73,7 @@ def pair_bond_values(clist, a, fill=None):
     return v if fill is None else jnp.where(clist.slot >= 0, v, fill)
 
 
-def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_width=None, rest=None):
+def contact_force(x_ext, v_ext, clist, active, geom, contact: Contact, dim: int, smooth_width=None, rest=None):
     """Return ``(f_spring [N, d], f_damp [N, d], potential)``.
 
     ``smooth_width`` (differentiable mode): the overlap ``max(δ, 0)`` becomes
@@ -89,13 +106,13 @@ def contact_force(x_ext, v_ext, clist, active, geom, params, dim: int, smooth_wi
         dp_ = jnp.maximum(delta, 0.0)
         switch = jnp.clip(dp_ / eps, 0.0, 1.0)
         delta = jnp.where(on, jnp.where(dp_ < eps, 0.5 * dp_**2 / eps, dp_ - 0.5 * eps), 0.0)
-    k = params.contact_stiffness * 2.0 / (li / geom.K_c[:n, None] + lj / geom.K_c[j])
+    k = contact.stiffness * 2.0 / (li / geom.K_c[:n, None] + lj / geom.K_c[j])
     area = (li * lj) ** (0.5 * (dim - 1))
     vij = v_ext[j] - v_ext[:n, None, :]
     closing = jnp.maximum(-jnp.sum(vij * nhat, -1), 0.0)
     rho = 0.5 * (geom.rho_c[:n, None] + geom.rho_c[j])
     c = 0.5 * (geom.c_c[:n, None] + geom.c_c[j])
-    qc = jnp.where(on, switch * rho * (params.contact_q1**2 * closing**2 + params.contact_q2 * c * closing), 0.0)
+    qc = jnp.where(on, switch * rho * (contact.q1**2 * closing**2 + contact.q2 * c * closing), 0.0)
     area = area * active
     f_spring = -jnp.einsum("nc,nca->na", k * delta * area, nhat)
     f_damp = -jnp.einsum("nc,nca->na", qc * area, nhat)

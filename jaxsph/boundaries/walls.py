@@ -8,7 +8,7 @@ import jax.numpy as jnp
 __all__ = ["wall_force"]
 
 
-def wall_force(x, v, geom, params, dim: int):
+def wall_force(x, v, geom, contact, dim: int):
     """Rigid, fixed planar walls (``wall_point, wall_normal [Nw, d]``).
 
     A particle touches a wall when its surface (half a spacing from its
@@ -22,12 +22,12 @@ def wall_force(x, v, geom, params, dim: int):
     l = geom.spacing[:n, None]
     delta = jnp.maximum(0.5 * l - gap, 0.0)
     on = delta > 0
-    k = params.contact_stiffness * 2.0 * geom.K_c[:n, None] / l
+    k = contact.stiffness * 2.0 * geom.K_c[:n, None] / l
     area = l ** (dim - 1)
     vn = jnp.einsum("na,wa->nw", v, geom.wall_normal)
     closing = jnp.maximum(-vn, 0.0)
-    qc = jnp.where(on, geom.rho_c[:n, None] * (params.contact_q1**2 * closing**2
-                                               + params.contact_q2 * geom.c_c[:n, None] * closing), 0.0)
+    qc = jnp.where(on, geom.rho_c[:n, None] * (contact.q1**2 * closing**2
+                                               + contact.q2 * geom.c_c[:n, None] * closing), 0.0)
     f_spring = jnp.einsum("nw,wa->na", k * delta * area, geom.wall_normal)
     f_damp = jnp.einsum("nw,wa->na", qc * area, geom.wall_normal)
     return f_spring, f_damp, 0.5 * jnp.sum(k * area * delta**2)

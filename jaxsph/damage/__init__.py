@@ -1,6 +1,26 @@
-"""Inter-particle bond damage (SPEC §5) and fragments."""
+"""Inter-particle bond damage (SPEC §5) and fragments.
 
-from .bonds import broken, particle_damage
+- :mod:`.base` — the interface the step uses (:class:`AbstractDamage`),
+  :class:`NoDamage`;
+- :mod:`.model` — :class:`BondDamage`, composed of one final class per
+  choice from :mod:`.initiation` (traction, growth gate), :mod:`.growth`
+  (laws), :mod:`.area`, :mod:`.breaks`, :mod:`.softening`;
+- :mod:`.fragments` — connected components over intact bonds.
+"""
+
+from .area import ConstantArea, InteractionArea, NormalisedArea, normalised_area
+from .base import AbstractDamage, BondWeights, NoDamage, broken, lost_particles, particle_damage
+from .breaks import Angular, BondBreak, MaximumDamage, NoBreak
 from .fragments import find_fragments, first_break_plane, fragments_of, mott_curve
+from .growth import (CochranBanner, CochranBannerThesis, CochranBannerTotal, CochranBannerVolume, Linear, ModA,
+                     ModB)
+from .initiation import FlagGate, NormalTraction, ThesisTraction, TractionGate
+from .model import BondDamage
+from .softening import Connectivity, ReferenceSoftening, StressSoftening
 
-__all__ = ["broken", "particle_damage", "find_fragments", "first_break_plane", "fragments_of", "mott_curve"]
+__all__ = ["AbstractDamage", "NoDamage", "BondDamage", "BondWeights", "broken", "lost_particles", "particle_damage",
+           "find_fragments", "first_break_plane", "fragments_of", "mott_curve",
+           "Linear", "CochranBanner", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
+           "ModB", "NormalTraction", "ThesisTraction", "FlagGate", "TractionGate", "NormalisedArea",
+           "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "Angular",
+           "Connectivity", "StressSoftening", "ReferenceSoftening"]

@@ -1,4 +1,4 @@
-"""Strength (deviatoric) models and the radial return.
+"""The radial return (von Mises plasticity) for any strength model.
 
 A strength model gives the shear modulus ``G`` and the flow stress ``σ_y``;
 plasticity is von Mises with radial return (thesis §4.1, SPEC §4).  The return
@@ -18,24 +18,27 @@ import jax
 import jax.numpy as jnp
 
 from ..sph.linalg import von_mises
+from .point import MaterialPoint
 from .strength.base import AbstractStrength
 
 __all__ = ["radial_return"]
 
 
-def radial_return(model: AbstractStrength, s_trial, eps_p, J, dt):
+def radial_return(model: AbstractStrength, s_trial, pt: MaterialPoint, dt):
     """Return ``(s, eps_p_new, dep)`` after von Mises radial return.
 
-    ``s_trial [N, d, d]``; ``eps_p, J [N]``.  Newton on
+    ``s_trial [N, d, d]``; ``pt`` the material point (``[N]`` fields) at the
+    start of the return.  Newton on
     ``f(Δ) = σ_eq_trial - 3GΔ - σ_y(ε_p + Δ, Δ/Δt)``.
     """
-    G = model.shear_modulus(eps_p, J)
+    eps_p = pt.eps_p
+    G = model.shear_modulus(pt)
     seq = von_mises(s_trial)
-    y0 = model.flow_stress(eps_p, jnp.zeros_like(eps_p), J)
+    y0 = model.flow_stress(pt.with_plastic(eps_p, jnp.zeros_like(eps_p)))
     plastic = seq > y0
 
     def f(dep):
-        return seq - 3.0 * G * dep - model.flow_stress(eps_p + dep, dep / dt, J)
+        return seq - 3.0 * G * dep - model.flow_stress(pt.with_plastic(eps_p + dep, dep / dt))
 
     dep = jnp.zeros_like(eps_p)
     for _ in range(model.newton_steps):
@@ -43,7 +46,7 @@ def radial_return(model: AbstractStrength, s_trial, eps_p, J, dt):
         slope = jnp.where(slope < 0, slope, -1.0)
         dep = jnp.maximum(dep - val / slope, 0.0)
     dep = jnp.where(plastic, dep, 0.0)
-    y1 = model.flow_stress(eps_p + dep, dep / dt, J)
+    y1 = model.flow_stress(pt.with_plastic(eps_p + dep, dep / dt))
     safe_seq = jnp.where(plastic, seq, 1.0)
     scale = jnp.where(plastic, jnp.clip(y1 / safe_seq, 0.0, 1.0), 1.0)
     return s_trial * scale[..., None, None], eps_p + dep, dep

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..damage.bonds import particle_damage
+from ..damage.base import particle_damage
 from ..sph.linalg import det
 
 __all__ = ["GAUGE_FIELDS", "particle_field", "gauge_values"]

@@ -25,7 +25,22 @@ import numpy as np
 from .. import __version__
 from .gauges import particle_field
 
-__all__ = ["RunWriter", "gauge_units", "provenance"]
+__all__ = ["RunWriter", "gauge_units", "provenance", "has_damage", "damage_model_name"]
+
+
+def has_damage(sim) -> bool:
+    """Whether the simulation has a fracture model."""
+    from ..damage.base import NoDamage
+
+    return not isinstance(sim.params.damage, NoDamage)
+
+
+def damage_model_name(sim) -> str:
+    """The config name of the damage law (``sim.meta["damage_model"]``, set
+    by ``api.build``), else the class name."""
+    if "damage_model" in sim.meta:
+        return sim.meta["damage_model"]
+    return "none" if not has_damage(sim) else type(sim.params.damage.law).__name__
 
 ENERGY_COLUMNS = ("kinetic", "internal", "contact", "hourglass", "boundary_work")
 # internal energy unit: Mbar·cm³ (per cm² in 1-D, per cm in 2-D); 1 Mbar·cm³ = 1e5 J
@@ -165,16 +180,16 @@ class RunWriter:
 
     def _damage_outputs(self, res):
         """Bond damage and fragments into ``result.h5``; summary entries."""
-        from ..damage.bonds import particle_damage
+        from ..damage.base import particle_damage
         from ..damage.fragments import first_break_plane, fragments_of, mott_curve
 
         sim = res.sim
-        if sim.static.damage == "none":
+        if not has_damage(sim):
             return {"damage_model": "none"}
         st = sim.carry.state
         h = self.h5
         grp = h.create_group("damage")
-        grp.attrs["model"] = sim.static.damage
+        grp.attrs["model"] = damage_model_name(sim)
         for name, arr, unit in (("D", st.D, "1"), ("flag", st.flag, "1"), ("S", st.S, "cm"),
                                 ("t_break", st.t_break, "us"), ("nbr", sim.geom.nbr, "index"),
                                 ("mask", sim.geom.mask, "1"),
@@ -192,7 +207,7 @@ class RunWriter:
         ds.attrs["columns"] = "mass_g,number_with_mass_ge"
         ds.attrs["units"] = "g,1"
         self._fragments = fr
-        out = {"damage_model": sim.static.damage, "n_fragments": int(fr.n),
+        out = {"damage_model": damage_model_name(sim), "n_fragments": int(fr.n),
                "n_fragments_10plus": int(np.sum(np.asarray(fr.count) >= 10)),
                "fragment_masses_g": [float(m) for m in fr.mass[: self.MAX_FRAGMENTS_LISTED]],
                "fragment_masses_listed": int(min(fr.n, self.MAX_FRAGMENTS_LISTED)),
@@ -278,11 +293,11 @@ class RunWriter:
         fig.tight_layout()
         fig.savefig(os.path.join(self.dir, "gauges.png"), dpi=120)
         plt.close(fig)
-        if res.sim.static.damage != "none":
+        if has_damage(res.sim):
             self._plot_damage(res, plt)
 
     def _plot_damage(self, res, plt):
-        from ..damage.bonds import particle_damage
+        from ..damage.base import particle_damage
 
         sim = res.sim
         pd = np.asarray(particle_damage(sim.carry.state.D, sim.geom.mask))
@@ -302,7 +317,7 @@ class RunWriter:
                 ax.axvline(10 * x, color="k", ls="--", lw=0.8, label=f"first break {10 * x:.2f} mm at {t:.2f} µs")
         ax.set_xlabel("reference position x (mm)")
         ax.set_ylabel("particle damage (fraction of bonds broken)")
-        ax.set_title(f"damage at t = {float(sim.carry.state.t):.2f} µs ({sim.static.damage})")
+        ax.set_title(f"damage at t = {float(sim.carry.state.t):.2f} µs ({damage_model_name(sim)})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()

@@ -44,33 +44,31 @@ CONTACT_SCHEMA = {
 }
 
 
-from ..damage.bonds import AREAS, INITIATIONS, LAWS  # noqa: E402
-
-from ..damage.bonds import BREAKS  # noqa: E402
+from ..registry import AREAS, BREAKS, DAMAGE_LAWS, GATES, SOFTENINGS, TRACTIONS, VOLUMES  # noqa: E402
 
 DAMAGE_SCHEMA = {
-    "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage)", choices=LAWS, kind=str),
+    "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage)", choices=tuple(DAMAGE_LAWS), kind=str),
     "damage.spall_strength": Key(1.2, "GPa", "stress", "spall strength Σ: a bond is flagged when its traction exceeds it",
                                  positive=True),
     "damage.d_crit": Key(0.007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner)", positive=True),
     "damage.steps_to_failure": Key(20.0, "", "dimensionless", "linear law: steps from flag to failure", positive=True),
     "damage.initiation": Key("normal", doc="bond traction: n·σ·n (normal) or |σn| sign(σn·n) (thesis)",
-                             choices=INITIATIONS, kind=str),
+                             choices=tuple(TRACTIONS), kind=str),
     "damage.area": Key("normalised", doc="normalising area of D_CB = dV/A: dimension-consistent (normalised), "
-                       "Swegle |A_ij| (interaction, thesis) or damage.constant_area", choices=AREAS, kind=str),
+                       "Swegle |A_ij| (interaction, thesis) or damage.constant_area", choices=tuple(AREAS), kind=str),
     "damage.constant_area": Key(1.0, "cm^2", "area", "area for damage.area = constant", positive=True),
-    "damage.break": Key("none", doc="bond-break criterion", choices=BREAKS, kind=str),
+    "damage.break": Key("none", doc="bond-break criterion", choices=tuple(BREAKS), kind=str),
     "damage.theta": Key(180.0, "", "dimensionless", "angular criterion: full cone angle θ_D (degrees)", positive=True),
     "damage.volume": Key("bond", doc="cochran-banner law: void volume rate from the bond's opening (bond) or the "
-                         "particles' tr d (particles, the thesis' dV)", choices=("bond", "particles"), kind=str),
+                         "particles' tr d (particles, the thesis' dV)", choices=VOLUMES, kind=str),
     "damage.growth": Key("flag", doc="damage grows on a flagged bond (flag: the flag is history, thesis) or only while "
                          "its traction exceeds Σ now (traction: release from a nearby crack arrests it)",
-                         choices=("flag", "traction"), kind=str),
+                         choices=tuple(GATES), kind=str),
     "damage.softening": Key("connectivity", doc="what damage does to a bond's force: connectivity (weight 1 - D in "
                             "every sum; a uniformly damaged particle still carries its full stress) or stress (the "
                             "force once more times 1 - D: nominal stress (1 - D) σ, continuum-damage softening) or reference (the "
                             "reference correction: damage scales F - I, Ḟ and the force, no renormalisation)",
-                            choices=("connectivity", "stress", "reference"), kind=str),
+                            choices=tuple(SOFTENINGS), kind=str),
     "damage.smooth": Key(False, doc="differentiable mode: smooth flag, power and contact switch-on (calibration)",
                          kind=bool),
     "damage.width": Key(0.02, "", "dimensionless", "relative width of the differentiable mode: flag over ±width·Σ, "
@@ -82,26 +80,11 @@ DAMAGE_SCHEMA = {
 }
 
 
-def damage_kwargs(res, dtype):
-    import math
-
-    import jax.numpy as jnp
-
-    from ..state import DamageParams
-
-    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+def check_damage_choices(res):
+    """Cross-key checks of the damage section the schema cannot express."""
     if res["damage.break"].startswith("bond-break") and res["run.dim"] != 1:
         raise ConfigError(f"damage.break = {res['damage.break']!r} is defined on a 1-D chain of neighbours only "
                           f"(thesis §8.4.1.2); run.dim = {res['run.dim']}: use 'angular' or 'maximum'")
-    params = DamageParams(
-        spall_strength=f(res["damage.spall_strength"]), d_crit=f(res["damage.d_crit"]),
-        steps_to_failure=f(res["damage.steps_to_failure"]), width=f(res["damage.width"]),
-        area=f(res["damage.constant_area"]), theta=f(math.radians(res["damage.theta"] / 1.0)),
-    )
-    return dict(damage=res["damage.model"], damage_params=params, damage_initiation=res["damage.initiation"],
-                damage_area=res["damage.area"], damage_break=res["damage.break"],
-                damage_volume=res["damage.volume"], damage_gate=res["damage.growth"], damage_softening=res["damage.softening"], damage_smooth=res["damage.smooth"],
-                damage_scatter=res["damage.scatter"], damage_seed=res["damage.seed"])
 
 
 def material_schema(names):
@@ -134,13 +117,21 @@ def materials_from(res, names, dtype):
 
 
 def builder_kwargs(res):
+    """Keywords of :func:`jaxsph.builder.assemble` from a resolved config: the
+    numerics, and the model objects made by :mod:`jaxsph.registry`."""
+    from .. import registry
+    from ..builder import Numerics
+
     dtype = jnp.float64 if res["run.dtype"] == "float64" else jnp.float32
-    extra = damage_kwargs(res, dtype) if "damage.model" in res else {}
-    return dict(**extra,
-        dim=res["run.dim"], kernel=res["sph.kernel"], h_factor=res["sph.h_factor"], cfl=res["run.cfl"],
-        q1=res["sph.q1"], q2=res["sph.q2"], hourglass=res["sph.hourglass"], contact=res["contact.enabled"],
-        contact_stiffness=res["contact.stiffness"], contact_q1=res["contact.q1"], contact_q2=res["contact.q2"],
-        contact_skin=res["contact.skin"], contact_rest=res["contact.rest_length"], correction=res["sph.correction"],
-        lock_transverse=res["sph.lock_transverse"], dtype=dtype, dt=res["run.dt"] or None,
-        output_dt=res["run.output_dt"],
-    )
+    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    extra = {}
+    if "damage.model" in res:
+        check_damage_choices(res)
+        extra = dict(damage=registry.make_damage(res, f), strength_scatter=res["damage.scatter"],
+                     scatter_seed=res["damage.seed"])
+    numerics = Numerics(kernel=res["sph.kernel"], h_factor=res["sph.h_factor"], cfl=res["run.cfl"], q1=res["sph.q1"],
+                        q2=res["sph.q2"], correction=res["sph.correction"], contact_skin=res["contact.skin"],
+                        lock_transverse=res["sph.lock_transverse"])
+    return dict(**extra, dim=res["run.dim"], numerics=numerics, contact=registry.make_contact(res, f),
+                particle_contact=res["contact.enabled"], hourglass=registry.make_hourglass(res, f), dtype=dtype,
+                dt=res["run.dt"] or None, output_dt=res["run.output_dt"])

@@ -24,6 +24,8 @@ does work ``-Σ_i V0_i P_i : Ḟ_i`` exactly when ``D = 0`` (energy-consistent).
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ..sph.ghosts import extend_tensor
@@ -36,7 +38,15 @@ __all__ = [
     "gradient_sum",
     "internal_force",
     "hourglass_force",
+    "Hourglass",
 ]
+
+
+class Hourglass(eqx.Module):
+    """Ganzenmüller (2015) hourglass control with coefficient ``alpha``
+    (``sph.hourglass``; see :func:`hourglass_force`)."""
+
+    alpha: jax.Array
 
 
 REG_START = 0.3  # conditioning below which the correction is regularised (undamaged lattice: >= 0.65)

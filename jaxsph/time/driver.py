@@ -1,7 +1,7 @@
 """Python driver: chunked jitted scans, checks between chunks, output.
 
 The driver is the only place with Python loops.  It runs the jitted
-:func:`jaxsph.time.step.advance` chunk by chunk and, between chunks,
+:func:`jaxsph.time.scan.advance` chunk by chunk and, between chunks,
 
 - re-allocates the contact list and **re-runs the chunk** from its saved start
   when the list overflowed (never drops pairs);
@@ -21,7 +21,9 @@ import time
 import jax
 import numpy as np
 
-from .step import NAN_FIELDS, advance, initial_contact_list
+from .checks import NAN_FIELDS
+from .scan import advance
+from .step import initial_contact_list
 
 __all__ = ["SimulationError", "Result", "run"]
 

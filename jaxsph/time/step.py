@@ -1,26 +1,25 @@
-"""The pure time step and chunked ``lax.scan`` (SPEC §3, thesis Table 7.4-1).
+"""The pure time step (SPEC §3, thesis Table 7.4-1).
 
 One step, ``n -> n+1`` (central difference / leapfrog; velocities at half
-steps, positions at whole steps):
+steps, positions at whole steps), as named sub-steps::
 
-1. forces at ``n`` from ``σⁿ`` (with ``q^{n-1/2}``) and ``xⁿ``: TL-SPH
-   internal force, contact, walls, hourglass control;
-2. ``v^{n+1/2} = v^{n-1/2} + Δt a``, velocity boundary conditions;
-3. ``u^{n+1} = uⁿ + Δt v^{n+1/2}``;
-4. kinematics: ``F^{n+1}`` from displacements, ``Ḟ^{n+1/2}`` from
-   velocities, ``l = Ḟ F_{mid}^{-1}``, ``d``, ``w``;
-5. damage from the *previous* step's fields (``σⁿ`` without ``q``,
-   ``d^{n-1/2}``) — before the constitutive update, where the thesis puts it;
-6. constitutive update: Jaumann rate + radial return, bulk viscosity
-   ``q^{n+1/2}``, energy (time-centred, closed form because ``p`` is linear
-   in ``E``), EOS.
+    bw   = params.damage.bond_weights(...)   # bond weights, correction      SPEC §2, §5
+    f    = forces(...)                       # TL-SPH, contact, walls, HG    SPEC §2, §6
+    lf   = leapfrog(...)                     # v^{n+1/2}, u^{n+1}, BC work   SPEC §3
+    kin  = kinematics(...)                   # F^{n+1}, Ḟ, d, w              SPEC §2
+    dmg  = params.damage.update(...)         # from σⁿ, d^{n-1/2}            SPEC §5
+    con  = constitutive(...)                 # Jaumann, return, q, E, EOS    SPEC §3, §4
+    err  = check(...)                        # CFL, finiteness               SPEC §3
 
-Each step checks the CFL condition and finiteness and records the *first*
-violation (step, particle, field) in :class:`Errors`, which the driver reads
-between chunks.
+Damage is updated from the *previous* step's fields (``σⁿ`` without ``q``,
+``d^{n-1/2}``), before the constitutive update, where the thesis puts it.
+After a failed check the state is frozen at the last good step, so the rest
+of the chunk cannot overwrite it (the driver writes that state).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -29,41 +28,243 @@ from jax import lax
 
 from ..boundaries import contact as _contact
 from ..boundaries.walls import wall_force
-from ..damage import bonds as _damage
 from ..materials.eos.base import eos_bulk_modulus
 from ..materials.plasticity import radial_return
-from ..output.gauges import gauge_values
+from ..materials.point import MaterialPoint
 from ..solvers import tlsph
 from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
 from ..sph.linalg import det, deviator, inv
+from .checks import Errors, check
 
-__all__ = ["Errors", "Carry", "step", "advance", "gauge_values", "energies", "NAN_FIELDS", "GAUGE_FIELDS"]
-
-NAN_FIELDS = ("displacement", "velocity", "deviatoric stress", "pressure", "internal energy")
-
-
-class Errors(eqx.Module):
-    """First violation seen (``-1`` = none)."""
-
-    cfl_step: jax.Array
-    cfl_particle: jax.Array
-    cfl_ratio: jax.Array  # Δt / Δt_stable at the violation
-    nan_step: jax.Array
-    nan_particle: jax.Array
-    nan_field: jax.Array
-
-    @staticmethod
-    def none(dtype):
-        m1 = jnp.asarray(-1, jnp.int32)
-        return Errors(m1, m1, jnp.zeros((), dtype), m1, m1, m1)
+__all__ = ["Carry", "step", "forces", "leapfrog", "kinematics", "constitutive", "initial_contact_list"]
 
 
 class Carry(eqx.Module):
+    """What the scan carries: the state, the contact list, the first
+    violation and the step counter."""
+
     state: object
     clist: object
     errors: Errors
     step: jax.Array  # int32 step counter
+
+
+def step(carry: Carry, params, geom, static):
+    """Advance one time step (pure).  Returns ``(carry, (pe, ke))``: the
+    contact potential at the force evaluation and the kinetic energy (mean of
+    the half-step values around it)."""
+    st, dt = carry.state, params.dt
+    bw = params.damage.bond_weights(st, geom, static)
+    f, clist = forces(st, bw, carry.clist, params, geom, static)
+    lf = leapfrog(st, f, params, geom, static)
+    kin = kinematics(st, lf, bw, f.J, geom)
+    D, flag, S, l_touch = params.damage.update(st, geom, params, static, f.xe, f.x, f.J)
+    con = constitutive(st, kin, f, bw.lost, params, geom, static)
+    new = type(st)(
+        t=st.t + dt, u=lf.u, v=lf.v, s=con.s, p=con.p, q=con.q, E=con.E, eps_p=con.eps_p,
+        F=kin.F, d=kin.d, D=D, flag=flag, S=S,
+        t_break=jnp.where((D >= 1.0) & ~bw.broken, st.t + dt, st.t_break),
+        l_touch=l_touch if params.contact.rest_at_damage else st.l_touch,
+        ledger=type(st.ledger)(boundary_work=st.ledger.boundary_work + lf.w_bc,
+                               contact_dissipated=st.ledger.contact_dissipated + lf.w_diss,
+                               hourglass_work=st.ledger.hourglass_work + lf.w_hg),
+        history=con.history,
+    )
+    errors = check(carry.errors, carry.step, dt, con.dt_stable, (lf.u, lf.v, con.s, con.p, con.E), static.n)
+    ke = 0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + lf.v**2))
+    new = jax.tree_util.tree_map(lambda a, b: jnp.where(errors.failed, a, b), st, new)
+    return Carry(state=new, clist=clist, errors=errors, step=carry.step + 1), (f.pe, ke)
+
+
+# ---- forces at n (SPEC §2 momentum, §6 contact) ---------------------------
+
+class Forces(NamedTuple):
+    total: jax.Array  # [N, d]
+    damp: jax.Array  # [N, d] contact and wall dampers (dissipative)
+    hourglass: jax.Array  # [N, d]
+    pe: jax.Array  # contact and wall spring potential
+    J: jax.Array  # [N] det Fⁿ
+    x: jax.Array  # [N, d] positions xⁿ
+    xe: jax.Array  # [Ne, d]
+    K_s: jax.Array  # [N] bulk modulus
+    G: jax.Array  # [N] shear modulus
+    rho0: jax.Array  # [N]
+
+
+def forces(st, bw, clist, params, geom, static):
+    """Forces at step n from ``σⁿ`` (with ``q^{n-1/2}``) and ``xⁿ``: the TL-SPH
+    internal force ``Σ_j w_ij V0_i V0_j (P_i g̃_ij - P_j g̃_ji)`` (PK1
+    ``P = J σ F^{-T}``), contact between particles that share no intact bond,
+    walls and hourglass control.  Returns ``(Forces, contact list)``."""
+    dim = static.dim
+    J = det(st.F)
+    sigma = st.cauchy(with_q=True)
+    P = J[:, None, None] * jnp.einsum("nab,ncb->nac", sigma, inv(st.F))  # J σ F^{-T}
+    fint = tlsph.internal_force(P, bw.L, geom, params.damage.force_weight(bw, st.D))
+
+    x = geom.X + st.u
+    xe = extended_positions(x, geom)
+    f_spring = jnp.zeros_like(x)
+    f_damp = jnp.zeros_like(x)
+    pe = jnp.zeros((), st.u.dtype)
+    if static.contact:
+        clist = _rebuilt_contact_list(xe, clist, geom, static)
+        active = _contact.active_pairs(clist, bw.broken | ~geom.mask, st.D if params.damage.contact_damage else None)
+        rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
+        fs, fd, pe_c = _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
+                                              params.damage.smooth_width, rest=rest)
+        f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
+    fs, fd, pe_w = wall_force(x, st.v, geom, params.contact, dim)
+    f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
+
+    K_s, G, rho0 = _material_moduli(params, static, st, J)
+    f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
+    total = fint + f_spring + f_damp + f_hg
+    return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0), clist
+
+
+def _rebuilt_contact_list(xe, clist, geom, static):
+    """The contact list, rebuilt when a particle has moved half the skin."""
+    r_s, skin = contact_search_radius(geom, static)
+    return lax.cond(
+        _nb.needs_rebuild(xe, clist, skin),
+        lambda c: _nb.build_contact_list(
+            xe, static.n, geom.nbr, geom.mask, r_s, capacity=c.idx.shape[1],
+            cell_capacity=static.cell_capacity, table_size=static.hash_size, prev=c),
+        lambda c: c,
+        clist,
+    )
+
+
+def _hourglass(st, bw, params, geom, x, xe, K_s, G):
+    young = 9.0 * K_s * G / jnp.maximum(3.0 * K_s + G, 1e-30)
+    young = jnp.where(G > 0, young, K_s)
+    return tlsph.hourglass_force(st.F, xe, x, geom, bw.wb, young, extend_scalar(young, geom), params.hourglass.alpha)
+
+
+# ---- leapfrog (SPEC §3) -----------------------------------------------------
+
+class Leapfrog(NamedTuple):
+    v: jax.Array  # [N, d] v^{n+1/2}
+    u: jax.Array  # [N, d] u^{n+1}
+    w_bc: jax.Array  # work of the velocity constraints
+    w_diss: jax.Array  # energy removed by dampers
+    w_hg: jax.Array  # energy removed by hourglass control
+
+
+def leapfrog(st, f: Forces, params, geom, static):
+    """``v^{n+1/2} = v^{n-1/2} + Δt a`` with the prescribed velocity
+    components, ``u^{n+1} = uⁿ + Δt v^{n+1/2}``; the ledger's work terms."""
+    dt = params.dt
+    v_free = st.v + dt * f.total / geom.mass[:, None]
+    v_new = jnp.where(geom.bc_mask, geom.bc_value, v_free)
+    if static.lock_transverse and static.dim > 1:
+        v_new = v_new.at[:, 1:].set(0.0)
+    v_mid = 0.5 * (st.v + v_new)
+    # work of the constraint impulse m (v_new - v_free) at the mid-step velocity
+    # (first order in Δt; ½ m (v_new² - v_free²) would add a spurious ½ m (Δt a)²)
+    w_bc = jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid)
+    w_diss = -dt * jnp.sum(f.damp * v_mid)
+    w_hg = -dt * jnp.sum(f.hourglass * v_mid)
+    return Leapfrog(v_new, st.u + dt * v_new, w_bc, w_diss, w_hg)
+
+
+# ---- kinematics (SPEC §2) ---------------------------------------------------
+
+class Kinematics(NamedTuple):
+    F: jax.Array  # [N, d, d] F^{n+1}
+    d: jax.Array  # [N, d, d] rate of deformation d^{n+1/2}
+    w: jax.Array  # [N, d, d] spin
+    J_new: jax.Array  # [N]
+    J_mid: jax.Array  # [N]
+
+
+def kinematics(st, lf: Leapfrog, bw, J, geom):
+    """``F^{n+1} = I + Σ_j w V0_j (u_j - u_i) ⊗ g̃_ij`` (a particle that has
+    lost every bond keeps its last ``F``), ``Ḟ`` likewise from velocities,
+    ``l = Ḟ F_mid^{-1}``, ``d = sym l``, ``w = skew l``."""
+    eye = jnp.eye(st.F.shape[-1], dtype=st.u.dtype)
+    F_new = jnp.where(bw.lost[:, None, None], st.F,
+                      eye + tlsph.gradient_sum(extend_vector(lf.u, geom), lf.u, bw.gt, geom, bw.wb))
+    Fdot = tlsph.gradient_sum(extend_vector(lf.v, geom), lf.v, bw.gt, geom, bw.wb)
+    F_mid = 0.5 * (st.F + F_new)
+    lgrad = jnp.einsum("nab,nbc->nac", Fdot, inv(F_mid))
+    dr = 0.5 * (lgrad + jnp.swapaxes(lgrad, -1, -2))
+    wr = 0.5 * (lgrad - jnp.swapaxes(lgrad, -1, -2))
+    J_new = det(F_new)
+    return Kinematics(F_new, dr, wr, J_new, 0.5 * (J + J_new))
+
+
+# ---- constitutive update (SPEC §3, §4) --------------------------------------
+
+class Constitutive(NamedTuple):
+    s: jax.Array
+    eps_p: jax.Array
+    E: jax.Array
+    p: jax.Array
+    q: jax.Array
+    dt_stable: jax.Array  # [N] the CFL step with the bulk viscosity folded in (DYNA)
+    history: dict
+
+
+def constitutive(st, kin: Kinematics, f: Forces, lost, params, geom, static):
+    """Jaumann rate and radial return of the deviatoric stress, bulk
+    viscosity ``q^{n+1/2}``, the time-centred energy equation (closed form:
+    every EOS is linear in E), the EOS; particles that have lost every bond
+    carry no strength and no tension (SPEC §2)."""
+    dt, dim, n = params.dt, static.dim, static.n
+    s, wr, dr = st.s, kin.w, kin.d
+    s_rot = s + dt * (jnp.einsum("nab,nbc->nac", wr, s) - jnp.einsum("nab,nbc->nac", s, wr))
+    s_trial = s_rot + dt * 2.0 * f.G[:, None, None] * deviator(dr)
+    trd = jnp.trace(dr, axis1=-2, axis2=-1)
+    ell = geom.spacing[:n] * kin.J_mid ** (1.0 / dim)
+    rho = f.rho0 / kin.J_mid
+    c = jnp.sqrt((f.K_s + 4.0 / 3.0 * f.G) / rho)
+    q_new = jnp.where(trd < 0, rho * ell * (params.q1**2 * ell * trd**2 - params.q2 * c * trd), 0.0)
+    names = tuple(st.history)
+
+    def one(mi, s_tr, ep, J_, Jn, Jm, E, p, q, d_, s_old, dJ_, *hist):
+        mat = params.materials[mi]
+        pt = MaterialPoint(eps_p=ep, rate=jnp.zeros_like(ep), J=Jn, E=E, p=p, history=dict(zip(names, hist)))
+        s1, ep1, dep = radial_return(mat.strength, s_tr, pt, dt)
+        w_dev = dt * Jm * 0.5 * jnp.sum((s_old + s1) * d_, axis=(-2, -1))
+        A1, B1 = mat.eos.coefficients(Jn)
+        E1 = (E + w_dev - (0.5 * p + q) * dJ_ - 0.5 * A1 * dJ_) / (1.0 + 0.5 * B1 * dJ_)
+        h1 = mat.strength.advance_history(pt, dep, s1, dt)
+        return (s1, ep1, E1, A1 + B1 * E1, *(h1.get(k, pt.history[k]) for k in names))
+
+    out = _per_body(static, one, s_trial, st.eps_p, f.J, kin.J_new, kin.J_mid, st.E, st.p, q_new, dr, s,
+                    kin.J_new - f.J, *(st.history[k] for k in names))
+    s_new, ep_new, E_new, p_new = out[:4]
+    s_new = jnp.where(lost[:, None, None], 0.0, s_new)
+    p_new = jnp.where(lost, jnp.maximum(p_new, 0.0), p_new)
+    Qv = jnp.where(trd < 0, params.q2 * c + params.q1**2 * ell * jnp.abs(trd), 0.0)
+    dt_stable = ell / (Qv + jnp.sqrt(Qv**2 + c**2))
+    return Constitutive(s_new, ep_new, E_new, p_new, q_new, dt_stable, dict(zip(names, out[4:])))
+
+
+# ---- helpers ------------------------------------------------------------------
+
+def _per_body(static, fn, *arrays):
+    """Apply ``fn(material_index, *slices)`` body by body and concatenate."""
+    outs = []
+    for start, stop, mi in static.body_slices:
+        outs.append(fn(mi, *(a[start:stop] for a in arrays)))
+    return tuple(jnp.concatenate(parts) for parts in zip(*outs))
+
+
+def _material_moduli(params, static, state, J):
+    """Per-particle ``(K_s, G, rho0)``."""
+    names = tuple(state.history)
+
+    def f(mi, J_, E_, p_, ep_, *hist):
+        mat = params.materials[mi]
+        K = eos_bulk_modulus(mat.eos, J_, E_, p_)
+        pt = MaterialPoint(eps_p=ep_, rate=jnp.zeros_like(ep_), J=J_, E=E_, p=p_, history=dict(zip(names, hist)))
+        G = mat.strength.shear_modulus(pt)
+        return K, G, jnp.broadcast_to(mat.rho0, J_.shape)
+    return _per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names))
 
 
 def contact_search_radius(geom, static):
@@ -80,278 +281,3 @@ def initial_contact_list(state, geom, static, capacity=None):
         xe, static.n, geom.nbr, geom.mask, r,
         capacity=capacity or static.contact_capacity, cell_capacity=static.cell_capacity,
         table_size=static.hash_size)
-
-
-def _per_body(static, fn, *arrays):
-    """Apply ``fn(material_index, *slices)`` body by body and concatenate."""
-    outs = []
-    for start, stop, mi in static.body_slices:
-        outs.append(fn(mi, *(a[start:stop] for a in arrays)))
-    return tuple(jnp.concatenate(parts) for parts in zip(*outs))
-
-
-def _material_moduli(params, static, state, J):
-    """Per-particle ``(K_s, G, rho0)``."""
-    def f(mi, J_, E_, p_, ep_):
-        mat = params.materials[mi]
-        K = eos_bulk_modulus(mat.eos, J_, E_, p_)
-        G = mat.strength.shear_modulus(ep_, J_)
-        return K, G, jnp.broadcast_to(mat.rho0, J_.shape)
-    return _per_body(static, f, J, state.E, state.p, state.eps_p)
-
-
-def step(carry: Carry, params, geom, static) -> Carry:
-    """Advance one time step (pure)."""
-    st = carry.state
-    dt = params.dt
-    n, dim = static.n, static.dim
-    dtype = st.u.dtype
-    eye = jnp.eye(dim, dtype=dtype)
-
-    broken = _damage.broken(st.D, geom.mask)
-    # a particle that has lost every bond keeps its last F and carries no
-    # strength or tension (SPEC §2) — also in the differentiable mode: with the
-    # weight floor alone such a particle keeps an F measured against neighbours
-    # that have flown away (measured: a CFL stop at 7.6 µs at width 1e-5)
-    lost = jnp.sum(geom.mask & ~broken, axis=1) == 0
-    if static.damage == "none":  # bonds never change: reference correction
-        wb = geom.mask.astype(dtype)
-        L, gt = geom.L0, geom.gt0
-    else:
-        # a damaged bond counts with weight (1 - D) in *every* sum (force, F,
-        # Ḟ, L): with the force alone scaled, a nearly broken bond still
-        # strains its particles fully and crushes them (measured: J = 0.72 at
-        # the spall plane, CFL stop); the consistent weight keeps the
-        # corrected gradient exact for linear fields and tends continuously
-        # to "the bond leaves every sum" as D -> 1.
-        wb = geom.mask.astype(dtype) * (1.0 - st.D)
-        if static.smooth:
-            # differentiable mode: a broken bond keeps the weight floor
-            # 0.05·width, so the correction matrix of a particle with few
-            # bonds left never switches to its fallback in a jump; -> the
-            # hard model as width -> 0
-            # (not for a particle that has lost every bond, nor its partners:
-            # the correction matrix would scale the floor back up to a full
-            # bond — measured: 20 % off the hard trace at width 0.02)
-            floor = 0.05 * params.damage.width
-            lost_e = extend_scalar(lost, geom)
-            keep = ~(lost[:, None] | lost_e[geom.nbr])
-            wb = geom.mask.astype(dtype) * jnp.where(keep, floor + (1.0 - floor) * (1.0 - st.D), 0.0)
-        # regularised where the intact bonds stop spanning the space (a
-        # crack-face particle with a few bonds along one line): there M⁻¹
-        # grows without bound and F jumps with every change of weight
-        # (measured: J 1.007 -> 0.926 in one step, then a CFL stop in the
-        # expanding ring); exact M⁻¹ while conditioning >= 0.3
-        if static.softening == "reference":
-            # the reference correction for every bond: damage scales F - I,
-            # Ḟ and the force alike (no renormalisation of the weights, so a
-            # particle held by a few damaged bonds does not measure the crack
-            # opening as its own strain)
-            L, gt = geom.L0, geom.gt0
-        else:
-            L = tlsph.correction_matrix(geom, wb, static.correction, regularise=dim > 1)
-            gt = tlsph.corrected_gradient(geom, L)
-
-    # ---- 1. forces at n --------------------------------------------------
-    J = det(st.F)
-    Finv = inv(st.F)
-    sigma = st.cauchy(with_q=True)
-    P = J[:, None, None] * jnp.einsum("nab,ncb->nac", sigma, Finv)  # J σ F^{-T}
-    if static.damage != "none" and static.softening == "stress":
-        # continuum-damage softening: the bond's force once more times (1 - D),
-        # so a uniformly damaged particle transmits (1 - D) σ (with the weight
-        # in L alone the correction cancels a uniform damage)
-        fint = tlsph.internal_force(P, L, geom, wb * (1.0 - st.D))
-    else:
-        fint = tlsph.internal_force(P, L, geom, wb)
-
-    x = geom.X + st.u
-    xe = extended_positions(x, geom)
-    ve = extend_vector(st.v, geom)
-    clist = carry.clist
-    f_spring = jnp.zeros_like(x)
-    f_damp = jnp.zeros_like(x)
-    pe = jnp.zeros((), dtype)
-    if static.contact:
-        r_s, skin = contact_search_radius(geom, static)
-        clist = lax.cond(
-            _nb.needs_rebuild(xe, clist, skin),
-            lambda c: _nb.build_contact_list(
-                xe, n, geom.nbr, geom.mask, r_s, capacity=c.idx.shape[1],
-                cell_capacity=static.cell_capacity, table_size=static.hash_size, prev=c),
-            lambda c: c,
-            clist,
-        )
-        active = _contact.active_pairs(clist, broken | ~geom.mask,
-                                        None if static.damage == "none" else st.D)
-        rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if static.contact_rest == "at-damage" else None
-        fs, fd, pe_c = _contact.contact_force(xe, ve, clist, active, geom, params, dim,
-                                              params.damage.width if static.smooth else None, rest=rest)
-        f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
-    fs, fd, pe_w = wall_force(x, st.v, geom, params, dim)
-    f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
-
-    K_s, G, rho0 = _material_moduli(params, static, st, J)
-    if static.hourglass:
-        young = 9.0 * K_s * G / jnp.maximum(3.0 * K_s + G, 1e-30)
-        young = jnp.where(G > 0, young, K_s)
-        f_hg = tlsph.hourglass_force(st.F, xe, x, geom, wb, young, extend_scalar(young, geom),
-                                     params.hourglass)
-    else:
-        f_hg = jnp.zeros_like(x)
-
-    ftot = fint + f_spring + f_damp + f_hg
-
-    # ---- 2-3. leapfrog ----------------------------------------------------
-    v_free = st.v + dt * ftot / geom.mass[:, None]
-    v_new = jnp.where(geom.bc_mask, geom.bc_value, v_free)
-    if static.lock_transverse and dim > 1:
-        v_new = v_new.at[:, 1:].set(0.0)
-    v_mid = 0.5 * (st.v + v_new)
-    # work of the constraint impulse m (v_new - v_free) at the mid-step velocity
-    # (first order in Δt; ½ m (v_new² - v_free²) would add a spurious ½ m (Δt a)²)
-    w_bc = jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid)
-    w_diss = -dt * jnp.sum(f_damp * v_mid)
-    w_hg = -dt * jnp.sum(f_hg * v_mid)
-    u_new = st.u + dt * v_new
-
-    # ---- 4. kinematics ----------------------------------------------------
-    ue = extend_vector(u_new, geom)
-    vne = extend_vector(v_new, geom)
-    F_new = jnp.where(lost[:, None, None], st.F, eye + tlsph.gradient_sum(ue, u_new, gt, geom, wb))
-    Fdot = tlsph.gradient_sum(vne, v_new, gt, geom, wb)
-    F_mid = 0.5 * (st.F + F_new)
-    lgrad = jnp.einsum("nab,nbc->nac", Fdot, inv(F_mid))
-    dr = 0.5 * (lgrad + jnp.swapaxes(lgrad, -1, -2))
-    wr = 0.5 * (lgrad - jnp.swapaxes(lgrad, -1, -2))
-    J_new = det(F_new)
-    J_mid = 0.5 * (J + J_new)
-
-    # ---- 5. damage (previous step's fields) -------------------------------
-    D_new, flag_new, S_new, l_touch_new = _damage.update(st, geom, params, static, xe, x, J)
-
-    # ---- 6. constitutive ----------------------------------------------------
-    s_rot = st.s + dt * (jnp.einsum("nab,nbc->nac", wr, st.s) - jnp.einsum("nab,nbc->nac", st.s, wr))
-    s_trial = s_rot + dt * 2.0 * G[:, None, None] * deviator(dr)
-    trd = jnp.trace(dr, axis1=-2, axis2=-1)
-    ell0 = geom.spacing[:n]
-    ell = ell0 * J_mid ** (1.0 / dim)
-    rho = rho0 / J_mid
-    c = jnp.sqrt((K_s + 4.0 / 3.0 * G) / rho)
-    q_new = jnp.where(trd < 0, rho * ell * (params.q1**2 * ell * trd**2 - params.q2 * c * trd), 0.0)
-    dJ = J_new - J
-
-    def const(mi, s_tr, ep, J_, Jn, Jm, E, p, q, d_, s_old, dJ_):
-        mat = params.materials[mi]
-        s1, ep1, _ = radial_return(mat.strength, s_tr, ep, Jn, dt)
-        w_dev = dt * Jm * 0.5 * jnp.sum((s_old + s1) * d_, axis=(-2, -1))
-        A1, B1 = mat.eos.coefficients(Jn)
-        E1 = (E + w_dev - (0.5 * p + q) * dJ_ - 0.5 * A1 * dJ_) / (1.0 + 0.5 * B1 * dJ_)
-        return s1, ep1, E1, A1 + B1 * E1
-
-    s_new, ep_new, E_new, p_new = _per_body(
-        static, const, s_trial, st.eps_p, J, J_new, J_mid, st.E, st.p, q_new, dr, st.s, dJ)
-
-    # particles that lost every bond: no strength, no tension (SPEC §2)
-    s_new = jnp.where(lost[:, None, None], 0.0, s_new)
-    p_new = jnp.where(lost, jnp.maximum(p_new, 0.0), p_new)
-
-    led = st.ledger
-    ledger = type(led)(
-        boundary_work=led.boundary_work + w_bc,
-        contact_dissipated=led.contact_dissipated + w_diss,
-        hourglass_work=led.hourglass_work + w_hg,
-    )
-    new = type(st)(
-        t=st.t + dt, u=u_new, v=v_new, s=s_new, p=p_new, q=q_new, E=E_new, eps_p=ep_new,
-        F=F_new, d=dr, D=D_new, flag=flag_new, S=S_new,
-        t_break=jnp.where((D_new >= 1.0) & ~broken, st.t + dt, st.t_break), ledger=ledger,
-        l_touch=l_touch_new,
-    )
-
-    # ---- checks -----------------------------------------------------------
-    Qv = jnp.where(trd < 0, params.q2 * c + params.q1**2 * ell * jnp.abs(trd), 0.0)
-    dt_stable = ell / (Qv + jnp.sqrt(Qv**2 + c**2))
-    ratio = dt / dt_stable
-    ratio = jnp.where(jnp.isfinite(ratio), ratio, 0.0)
-    worst = jnp.argmax(ratio)
-    err = carry.errors
-    k = carry.step
-    cfl_bad = (ratio[worst] > 1.0) & (err.cfl_step < 0)
-    fields = (u_new, v_new, s_new, p_new, E_new)
-    bad = jnp.stack([~jnp.all(jnp.isfinite(a.reshape(n, -1)), axis=1) for a in fields], axis=1)  # [N, 5]
-    any_bad = jnp.any(bad)
-    first_p = jnp.argmax(jnp.any(bad, axis=1))
-    first_f = jnp.argmax(bad[first_p])
-    nan_new = any_bad & (err.nan_step < 0)
-    errors = Errors(
-        cfl_step=jnp.where(cfl_bad, k, err.cfl_step),
-        cfl_particle=jnp.where(cfl_bad, worst.astype(jnp.int32), err.cfl_particle),
-        cfl_ratio=jnp.where(cfl_bad, ratio[worst], err.cfl_ratio),
-        nan_step=jnp.where(nan_new, k, err.nan_step),
-        nan_particle=jnp.where(nan_new, first_p.astype(jnp.int32), err.nan_particle),
-        nan_field=jnp.where(nan_new, first_f.astype(jnp.int32), err.nan_field),
-    )
-    ke = 0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + v_new**2))
-    # after a failed check the state is frozen at the last good step, so the
-    # rest of the chunk cannot overwrite it (the driver writes that state)
-    failed = (errors.cfl_step >= 0) | (errors.nan_step >= 0)
-    new = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), st, new)
-    return Carry(state=new, clist=clist, errors=errors, step=k + 1), (pe, ke)
-
-
-def energies(state, ke, pe, geom):
-    """``[kinetic, internal, contact, hourglass, boundary_work]``.  Kinetic
-    energy is the mean of the half-step values around the last force
-    evaluation, ``pe`` the contact potential there; ``contact`` = spring
-    potential + damper dissipation; ``hourglass`` = energy removed by
-    hourglass forces; ``boundary_work`` = work done by boundary conditions."""
-    ie = jnp.sum(geom.V0[: state.E.shape[0]] * state.E)
-    led = state.ledger
-    return jnp.stack([ke, ie, pe + led.contact_dissipated, led.hourglass_work, led.boundary_work])
-
-
-def momentum(state, geom):
-    return jnp.sum(geom.mass[:, None] * state.v, axis=0)
-
-
-@eqx.filter_jit
-def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int):
-    """Run ``n_outer × n_inner`` steps; record after every ``n_inner`` steps.
-
-    Returns ``(carry, records)`` with ``records = (t [n_outer], gauges
-    [n_outer, Ng], energies [n_outer, 5], momentum [n_outer, d])``.
-    """
-
-    def inner(c, _):
-        return step(c, params, geom, static)
-
-    def outer(c, _):
-        c, (pes, kes) = lax.scan(inner, c, None, length=n_inner)
-        rec = (c.state.t, gauge_values(c.state, geom, params, static),
-               energies(c.state, kes[-1], pes[-1], geom), momentum(c.state, geom))
-        return c, rec
-
-    return lax.scan(outer, carry, None, length=n_outer)
-
-
-def advance_gauges(carry: Carry, params, geom, static, n_outer: int, n_inner: int, checkpoint: bool = True):
-    """Differentiable run: like :func:`advance` but records only the gauges
-    (``[n_outer, Ng]``) and, with ``checkpoint``, rematerialises each block of
-    ``n_inner`` steps in the backward pass (``jax.checkpoint`` on the outer
-    scan body): reverse-mode memory is ``n_outer`` carries plus one block of
-    ``n_inner``, instead of one carry per step.  Not jitted (jit the caller).
-    Returns ``(carry, gauges)``; the caller must check
-    ``carry.clist.overflow`` (capacities are frozen: an overflow is an error).
-    """
-
-    def inner(c, _):
-        c, _aux = step(c, params, geom, static)
-        return c, None
-
-    def block(c, _):
-        c, _ = lax.scan(inner, c, None, length=n_inner)
-        return c, gauge_values(c.state, geom, params, static)
-
-    body = jax.checkpoint(block) if checkpoint else block
-    return lax.scan(body, carry, None, length=n_outer)

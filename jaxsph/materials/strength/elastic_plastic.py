@@ -19,8 +19,8 @@ class ElasticPlastic(AbstractStrength):
     sigma0: jax.Array
     Ep: jax.Array
 
-    def shear_modulus(self, eps_p, J):
-        return jnp.broadcast_to(self.G, jnp.shape(eps_p))
+    def shear_modulus(self, pt):
+        return jnp.broadcast_to(self.G, jnp.shape(pt.eps_p))
 
-    def flow_stress(self, eps_p, eps_rate, J):
-        return self.sigma0 + self.Ep * eps_p
+    def flow_stress(self, pt):
+        return self.sigma0 + self.Ep * pt.eps_p

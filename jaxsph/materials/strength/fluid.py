@@ -13,8 +13,8 @@ __all__ = ["Fluid"]
 class Fluid(AbstractStrength):
     """No strength: ``G = 0``, ``σ_y = 0`` (deviatoric stress stays zero)."""
 
-    def shear_modulus(self, eps_p, J):
-        return jnp.zeros_like(eps_p)
+    def shear_modulus(self, pt):
+        return jnp.zeros_like(pt.eps_p)
 
-    def flow_stress(self, eps_p, eps_rate, J):
-        return jnp.zeros_like(eps_p)
+    def flow_stress(self, pt):
+        return jnp.zeros_like(pt.eps_p)

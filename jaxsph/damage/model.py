@@ -1,0 +1,140 @@
+"""Inter-particle bond damage (SPEC §5, thesis §7–8): :class:`BondDamage`.
+
+State per bond copy: ``D [N, K]`` damage in [0, 1], ``flag [N, K]``
+initiation flag (history, never reset), ``S [N, K]`` accumulated void-opening
+length, ``l_touch [N, K]`` the bond's length when it first took damage (the
+contact rest length with ``contact.rest_length = at-damage``).  Both copies of
+a bond always carry the same values (``max`` over the pair at the end of
+every update).  A bond with ``D >= 1`` leaves every sum.
+
+The update runs *before* the constitutive update, from the previous step's
+fields (thesis Table 7.4-1): the bond traction from ``σⁿ`` without artificial
+viscosity, the volume change from ``d^{n-1/2}``.
+
+A :class:`BondDamage` is composed of one part per choice, each a final class
+(``jaxsph.registry`` maps the config strings to them): the traction
+(:mod:`.initiation`), the growth gate, the growth law (:mod:`.growth`), the
+normalising area (:mod:`.area`), the break criterion (:mod:`.breaks`) and the
+softening (:mod:`.softening`).  ``width`` is the relative width of the
+differentiable mode (``None``: the hard model): the flag becomes a sigmoid of
+``(T - Σ)/(width·Σ)``, the 2/3 power gets a finite slope at 0, a broken bond
+keeps the weight floor ``0.05·width`` and contact switches on smoothly.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
+from .area import AbstractArea, NormalisedArea
+from .base import AbstractDamage, BondWeights, broken
+from .breaks import AbstractBreakCriterion, NoBreak
+from .growth import AbstractGrowthLaw, BondFields
+from .initiation import AbstractGate, AbstractTraction, FlagGate, NormalTraction
+from .softening import AbstractSoftening, Connectivity
+
+__all__ = ["BondDamage", "WEIGHT_FLOOR"]
+
+WEIGHT_FLOOR = 0.05  # a broken bond's weight in the differentiable mode, times the width
+
+
+class BondDamage(AbstractDamage):
+    """Bond damage: flag on ``T_ij > Σ``, growth by ``law`` (see module docstring)."""
+
+    spall_strength: jax.Array  # Σ, Mbar
+    law: AbstractGrowthLaw
+    traction: AbstractTraction = NormalTraction()
+    gate: AbstractGate = FlagGate()
+    area: AbstractArea = NormalisedArea()
+    breaking: AbstractBreakCriterion = NoBreak()
+    softening: AbstractSoftening = Connectivity()
+    width: jax.Array | None = None  # differentiable mode (None: hard)
+
+    def check(self, dim: int) -> None:
+        self.breaking.check(dim)
+
+    @property
+    def contact_damage(self) -> bool:
+        return True
+
+    @property
+    def smooth_width(self):
+        return self.width
+
+    # ---- weights of the sums (SPEC §2, §5) --------------------------------
+    def bond_weights(self, state, geom, static) -> BondWeights:
+        dtype = state.u.dtype
+        br = broken(state.D, geom.mask)
+        # a particle that has lost every bond keeps its last F and carries no
+        # strength or tension (SPEC §2) — also in the differentiable mode: with
+        # the weight floor alone such a particle keeps an F measured against
+        # neighbours that have flown away (measured: a CFL stop at 7.6 µs at
+        # width 1e-5)
+        lost = jnp.sum(geom.mask & ~br, axis=1) == 0
+        # (1 - D) in every sum keeps the corrected gradient exact for linear
+        # fields and tends continuously to "the bond leaves every sum" (tlsph)
+        wb = geom.mask.astype(dtype) * (1.0 - state.D)
+        if self.width is not None:
+            # differentiable mode: a broken bond keeps the weight floor, so the
+            # correction matrix of a particle with few bonds left never
+            # switches to its fallback in a jump; not for a particle that has
+            # lost every bond, nor its partners (the correction would scale
+            # the floor back up to a full bond — measured: 20 % off the hard
+            # trace at width 0.02)
+            floor = WEIGHT_FLOOR * self.width
+            lost_e = extend_scalar(lost, geom)
+            keep = ~(lost[:, None] | lost_e[geom.nbr])
+            wb = geom.mask.astype(dtype) * jnp.where(keep, floor + (1.0 - floor) * (1.0 - state.D), 0.0)
+        L, gt = self.softening.correction(geom, wb, static)
+        return BondWeights(wb, L, gt, br, lost)
+
+    def force_weight(self, bw, D):
+        return self.softening.force_weight(bw.wb, D)
+
+    # ---- history update (SPEC §5) ----------------------------------------
+    def _above(self, T, sig, dtype):
+        if self.width is not None:  # relative width: the flag rises over ±width·Σ around T = Σ
+            return jax.nn.sigmoid((T - sig) / (self.width * sig))
+        return (T > sig).astype(dtype)
+
+    def update(self, state, geom, params, static, x_ext, x, J):
+        """``(D, flag, S, l_touch)`` for the next step; ``J = det F`` of ``state``."""
+        st = state
+        dt = params.dt
+        mask = geom.mask
+        fm = mask.astype(st.D.dtype)
+        xij = x_ext[geom.nbr] - x[:, None, :]
+        l2 = jnp.sum(xij**2, -1)
+        l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
+        nvec = xij / l[..., None]
+
+        sigma = st.cauchy(with_q=False)
+        Ti, Tj = self.traction.ends(sigma, extend_tensor(sigma, geom), nvec, geom.nbr)
+        T = 0.5 * (Ti + Tj)
+        sig = self.spall_strength * geom.strength_scale
+        above = lambda Tb: self._above(Tb, sig, st.D.dtype)  # noqa: E731
+        flag = jnp.maximum(st.flag, above(T) * fm * geom.damage_region)
+        g = self.gate.open(flag, Ti, Tj, above, fm * geom.damage_region)
+
+        D, S = self.law.grow(g, st.D, st.S, self._bond_fields(st, geom, static, dt, xij, l, J), self.width)
+        D = jnp.clip(D, 0.0, 1.0) * fm
+        D = self.breaking.apply(D, geom, nvec)
+        # both copies of a bond end the step equal (max over the pair)
+        pair = lambda a: jnp.maximum(a, a[geom.partner_row, geom.partner_slot]) * fm  # noqa: E731
+        D = pair(D)
+        l_touch = jnp.where((D > 0) & ~jnp.isfinite(st.l_touch) & mask, l, st.l_touch)
+        return D, pair(flag), pair(S), l_touch
+
+    def _bond_fields(self, st, geom, static, dt, xij, l, J):
+        V = geom.V0[: static.n] * J
+        trd = jnp.trace(st.d, axis1=-2, axis2=-1)
+        # l^{n-1}: x^{n-1} = x^n - Δt v^{n-1/2}
+        vij = extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
+        xprev = xij - dt * vij
+        lprev = jnp.sqrt(jnp.maximum(jnp.sum(xprev**2, -1), 1e-300))
+        c = 0.5 * (geom.c_c[: static.n, None] + geom.c_c[geom.nbr])
+        return BondFields(l=l, lprev=lprev, dl=jnp.maximum(l - lprev, 0.0), dt=dt, V=V, Ve=extend_scalar(V, geom),
+                          trd=trd, trde=extend_scalar(trd, geom), A=self.area.of(geom, st.D.shape), c=c,
+                          nbr=geom.nbr)

@@ -1,0 +1,60 @@
+"""The chunked ``lax.scan`` over the pure step: one :func:`advance` for
+forward runs and for differentiable (calibration) runs."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from ..output.gauges import gauge_values
+from .step import Carry, step
+
+__all__ = ["advance", "energies", "momentum"]
+
+
+def energies(state, ke, pe, geom):
+    """``[kinetic, internal, contact, hourglass, boundary_work]``.  Kinetic
+    energy is the mean of the half-step values around the last force
+    evaluation, ``pe`` the contact potential there; ``contact`` = spring
+    potential + damper dissipation; ``hourglass`` = energy removed by
+    hourglass forces; ``boundary_work`` = work done by boundary conditions."""
+    ie = jnp.sum(geom.V0[: state.E.shape[0]] * state.E)
+    led = state.ledger
+    return jnp.stack([ke, ie, pe + led.contact_dissipated, led.hourglass_work, led.boundary_work])
+
+
+def momentum(state, geom):
+    """Total linear momentum ``[d]``."""
+    return jnp.sum(geom.mass[:, None] * state.v, axis=0)
+
+
+@eqx.filter_jit
+def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, gauges_only: bool = False,
+            checkpoint: bool = False):
+    """Run ``n_outer × n_inner`` steps; record after every ``n_inner`` steps.
+
+    Returns ``(carry, records)``: ``records = (t [n_outer], gauges [n_outer,
+    Ng], energies [n_outer, 5], momentum [n_outer, d])``, or with
+    ``gauges_only`` just ``gauges [n_outer, Ng]`` (calibration).
+
+    ``checkpoint`` rematerialises each block of ``n_inner`` steps in the
+    backward pass (``jax.checkpoint`` on the outer scan body): reverse-mode
+    memory is ``n_outer`` carries plus one block of ``n_inner``, instead of
+    one carry per step.  Under ``jax.grad`` capacities are frozen: the caller
+    must check ``carry.clist.overflow``.
+    """
+
+    def inner(c, _):
+        return step(c, params, geom, static)
+
+    def block(c, _):
+        c, (pes, kes) = lax.scan(inner, c, None, length=n_inner)
+        g = gauge_values(c.state, geom, params, static)
+        if gauges_only:
+            return c, g
+        return c, (c.state.t, g, energies(c.state, kes[-1], pes[-1], geom), momentum(c.state, geom))
+
+    body = jax.checkpoint(block) if checkpoint else block
+    return lax.scan(body, carry, None, length=n_outer)
