@@ -80,16 +80,20 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     """Build and run ``cfg``; write the run directory ``out`` if given.
 
     An existing non-empty ``out`` is refused unless ``force``.  On a failed
-    check the outputs so far are written and :class:`SimulationError` raised.
+    check the outputs so far are written and :class:`SimulationError` raised;
+    on any other exception (an interrupt included) the files written so far
+    are closed and kept (see :class:`~jaxsph.output.writer.RunWriter`).
     """
     if out is not None and os.path.isdir(out) and os.listdir(out) and not force:
         raise C.ConfigError(f"output directory {out!r} exists and is not empty (use --force to overwrite)")
     sim = sim if sim is not None else build(cfg)
     res = sim.meta["resolved"]
-    writer = None
-    if out is not None:
-        n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"]))
-        writer = RunWriter(out, sim, config_toml(cfg), snapshots=res["run.snapshots"], n_out_expected=n_out,
-                           argv=argv)
-    return run(sim, res["run.t_end"], res["run.output_dt"], chunk_steps=res["run.chunk_steps"], writer=writer,
-               progress=progress)
+    args = (sim, res["run.t_end"], res["run.output_dt"])
+    kw = dict(chunk_steps=res["run.chunk_steps"], progress=progress)
+    if out is None:
+        return run(*args, **kw)
+    n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"]))
+    # the context manager closes the files on an exception (Ctrl-C, overflow), keeping what was written
+    with RunWriter(out, sim, config_toml(cfg), snapshots=res["run.snapshots"], n_out_expected=n_out,
+                   argv=argv) as writer:
+        return run(*args, writer=writer, **kw)

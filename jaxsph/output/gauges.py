@@ -1,56 +1,102 @@
-"""Gauges: per-particle fields and their weighted means (internal units).
+"""Gauges: one table of the fields a gauge can read, and their weighted means.
+
+:data:`GAUGE_TABLE` maps each gauge field name to a :class:`GaugeField`:
+the function that gives the per-particle values ``[N]`` (internal units) from
+``(state, geom, params, static)``, the scale from internal to output units and
+the output unit string.  Everything else is derived from it: the valid names
+(:data:`GAUGE_FIELDS`, checked by the problem builders), :func:`particle_field`
+and :func:`gauge_values` (called inside the jitted scan, with
+``static.gauge_fields`` a tuple of names, so the table lookup happens at trace
+time), and the units of ``gauges.csv``, ``result.h5`` and ``summary.json``
+(:func:`gauge_units`).
+
+A new gauge field is one function and one table entry.
 """
 
 from __future__ import annotations
+
+import functools
+from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
 
 from ..damage.bonds import particle_damage
 from ..sph.linalg import det
 
-__all__ = ["GAUGE_FIELDS", "particle_field", "gauge_values"]
+__all__ = ["GaugeField", "GAUGE_TABLE", "GAUGE_FIELDS", "particle_field", "gauge_values", "gauge_units"]
 
 
-GAUGE_FIELDS = (
-    "stress_xx", "stress_yy", "stress_zz", "velocity_x", "velocity_y", "velocity_z",
-    "displacement_x", "pressure", "density", "eps_p", "internal_energy", "damage",
-)
+class GaugeField(NamedTuple):
+    """One row of the gauge table."""
+
+    fn: Callable  # (state, geom, params, static) -> [N], internal units
+    scale: float  # output value = scale * internal value
+    unit: str  # output unit ("1": dimensionless)
+
+
+# ---- per-particle fields [N] (internal units) ----
+
+def _stress(state, geom, params, static, *, axis):
+    """Longitudinal Cauchy stress **compression positive**, ``-σ_aa``,
+    including artificial viscosity."""
+    if axis >= static.dim:
+        # implied out-of-plane deviatoric component (uniaxial / plane strain)
+        s = state.s
+        sa = -0.5 * s[:, 0, 0] if static.dim == 1 else -(s[:, 0, 0] + s[:, 1, 1])
+        return state.p + state.q - sa
+    return -state.cauchy(with_q=True)[:, axis, axis]
+
+
+def _velocity(state, geom, params, static, *, axis):
+    """Velocity component ``v_a`` (zero out of plane)."""
+    return state.v[:, axis] if axis < static.dim else jnp.zeros_like(state.p)
+
+
+def _density(state, geom, params, static):
+    """Current density ``ρ0 / det F``, ``ρ0`` of each particle's material."""
+    rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
+                            for a_, b, mi in static.body_slices])
+    return rho0 / det(state.F)
+
+
+# internal units: Mbar, cm/µs, cm, g/cc, Mbar (energy per volume)
+GAUGE_TABLE: dict[str, GaugeField] = {
+    **{f"stress_{c}{c}": GaugeField(functools.partial(_stress, axis=a), 100.0, "GPa") for a, c in enumerate("xyz")},
+    **{f"velocity_{c}": GaugeField(functools.partial(_velocity, axis=a), 1e4, "m/s") for a, c in enumerate("xyz")},
+    "displacement_x": GaugeField(lambda state, geom, params, static: state.u[:, 0], 10.0, "mm"),
+    "pressure": GaugeField(lambda state, geom, params, static: state.p, 100.0, "GPa"),
+    "density": GaugeField(_density, 1.0, "g/cc"),
+    "eps_p": GaugeField(lambda state, geom, params, static: state.eps_p, 1.0, "1"),
+    "internal_energy": GaugeField(lambda state, geom, params, static: state.E, 100.0, "GJ/m3"),
+    "damage": GaugeField(lambda state, geom, params, static: particle_damage(state.D, geom.mask), 1.0, "1"),
+}
+
+GAUGE_FIELDS = tuple(GAUGE_TABLE)
+
+
+def _entry(name) -> GaugeField:
+    try:
+        return GAUGE_TABLE[name]
+    except KeyError:
+        raise ValueError(f"unknown gauge field {name!r}; valid: {', '.join(GAUGE_FIELDS)}") from None
 
 
 def particle_field(name, state, geom, params, static):
-    """Per-particle field ``[N]`` for gauges.  ``stress_xx`` is the
-    longitudinal Cauchy stress **compression positive**, ``-σ_xx``, including
-    artificial viscosity."""
-    if name.startswith("stress_"):
-        a = "xyz".index(name[-1])
-        if a >= static.dim:
-            # implied out-of-plane deviatoric component (uniaxial / plane strain)
-            s = state.s
-            sa = -0.5 * s[:, 0, 0] if static.dim == 1 else -(s[:, 0, 0] + s[:, 1, 1])
-            return state.p + state.q - sa
-        return -state.cauchy(with_q=True)[:, a, a]
-    if name.startswith("velocity_"):
-        a = "xyz".index(name[-1])
-        return state.v[:, a] if a < static.dim else jnp.zeros_like(state.p)
-    if name == "displacement_x":
-        return state.u[:, 0]
-    if name == "pressure":
-        return state.p
-    if name == "density":
-        rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
-                                for a_, b, mi in static.body_slices])
-        return rho0 / det(state.F)
-    if name == "eps_p":
-        return state.eps_p
-    if name == "internal_energy":
-        return state.E
-    if name == "damage":
-        return particle_damage(state.D, geom.mask)
-    raise ValueError(f"unknown gauge field {name!r}; valid: {', '.join(GAUGE_FIELDS)}")
+    """Per-particle field ``[N]`` (internal units) for gauges and snapshots.
+    ``stress_xx`` is the longitudinal Cauchy stress **compression positive**,
+    ``-σ_xx``, including artificial viscosity."""
+    return _entry(name).fn(state, geom, params, static)
+
+
+def gauge_units(name):
+    """``(scale from internal, unit label)`` of a gauge field."""
+    g = _entry(name)
+    return g.scale, g.unit
 
 
 def gauge_values(state, geom, params, static):
-    """``[Ng]`` gauge readings (internal units)."""
+    """``[Ng]`` gauge readings (internal units): the weighted mean of each
+    gauge's field over its particles (``geom.gauge_idx``, ``geom.gauge_w``)."""
     if not static.gauge_fields:
         return jnp.zeros((0,), state.u.dtype)
     vals = []

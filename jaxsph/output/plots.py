@@ -1,0 +1,115 @@
+"""Run plots (matplotlib, Agg backend), written by :class:`~jaxsph.output.writer.RunWriter`:
+
+- ``gauges.png``: the stress gauges against time (GPa, compression
+  positive); a problem without stress gauges (the ring) plots the gauges of
+  its first gauge's field instead;
+- with damage, ``damage.png``: per-particle damage (fraction of bonds broken)
+  against reference position at the end of the run, one line per body (the
+  mean over each layer in 2-D/3-D), with the first break plane of the spall
+  body marked;
+- with fragments, ``fragments.png``: the cumulative number of fragments
+  against mass (the Mott plot).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .gauges import gauge_units
+
+__all__ = ["plot_run", "plot_gauges", "plot_damage", "plot_fragments"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_run(out_dir, res, fragments=None):
+    """All plots of the run ``res`` into ``out_dir``; ``fragments`` is the
+    final state's :class:`~jaxsph.damage.fragments.Fragments` (or None)."""
+    plot_gauges(out_dir, res)
+    if res.sim.static.damage != "none":
+        plot_damage(out_dir, res.sim)
+        if fragments is not None and fragments.n:
+            plot_fragments(out_dir, res.sim, fragments)
+
+
+def plot_gauges(out_dir, res):
+    """``gauges.png``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    # the stress gauges; a problem without any (the ring) plots the gauges of its first field instead
+    gauges = [(gg, *gauge_units(gg.field)) for gg in res.sim.gauges]
+    stress = [g for g in gauges if g[2] == "GPa"]
+    shown = stress or [g for g in gauges if g[2] == gauges[0][2]]
+    for gg, sc, _ in shown:
+        ax.plot(res.time, res.gauges[gg.name] * sc, label=gg.name, lw=1.2)
+    ax.set_xlabel("time (µs, from the start of the run)")
+    if stress or not shown:
+        ax.set_ylabel("longitudinal stress (GPa, compression +)")
+    else:
+        ax.set_ylabel(f"{shown[0][0].field.replace('_', ' ')} ({shown[0][2]})")
+    ax.set_title(f"jaxsph {res.sim.meta.get('problem', '')} — {res.sim.static.dim}-D")
+    ax.grid(alpha=0.3)
+    if ax.lines:  # a problem without gauges gets an empty frame, not a legend warning
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, "gauges.png"), dpi=120)
+    plt.close(fig)
+
+
+def plot_damage(out_dir, sim):
+    """``damage.png`` of the final state of ``sim``."""
+    from ..damage.bonds import particle_damage
+    from ..damage.fragments import first_break_plane
+
+    plt = _pyplot()
+    pd = np.asarray(particle_damage(sim.carry.state.D, sim.geom.mask))
+    X = np.asarray(sim.geom.X[:, 0]) * 10.0
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for b in sim.meta["bodies"]:
+        a, z = b["slice"]
+        xs = np.unique(np.round(X[a:z], 9))
+        # mean over each layer (2-D/3-D extrusions)
+        lay = np.searchsorted(xs, np.round(X[a:z], 9))
+        ax.plot(xs, np.bincount(lay, weights=pd[a:z]) / np.bincount(lay), lw=1.2, label=b["name"])
+    body = sim.meta.get("spall_body")
+    if body is not None:
+        x, t = first_break_plane(sim, body)
+        if x is not None:
+            ax.axvline(10 * x, color="k", ls="--", lw=0.8, label=f"first break {10 * x:.2f} mm at {t:.2f} µs")
+    ax.set_xlabel("reference position x (mm)")
+    ax.set_ylabel("particle damage (fraction of bonds broken)")
+    ax.set_title(f"damage at t = {float(sim.carry.state.t):.2f} µs ({sim.static.damage})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, "damage.png"), dpi=120)
+    plt.close(fig)
+
+
+def plot_fragments(out_dir, sim, fr):
+    """``fragments.png``: the Mott plot of the fragments ``fr``."""
+    from ..damage.fragments import mott_curve
+
+    plt = _pyplot()
+    m, nn = mott_curve(fr.mass)
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.step(m, nn, where="post")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    unit = {1: "g/cm²", 2: "g/cm", 3: "g"}[sim.static.dim]
+    ax.set_xlabel(f"fragment mass m ({unit})")
+    ax.set_ylabel("number of fragments with mass ≥ m")
+    ax.set_title(f"{fr.n} fragments")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, "fragments.png"), dpi=120)
+    plt.close(fig)

@@ -1,0 +1,106 @@
+"""``summary.json``: one record of a run.
+
+Keys, in this order: the problem and run size, wall and compile time, the
+gauge peaks in output units (``gauges.<name>.peak_<unit>``, and
+``<name>_peak_GPa`` for each stress gauge), the worst relative energy-balance
+error, the contact-list reallocations, the error message of a failed check
+(``null`` when none), the provenance (versions, git hash, device, command
+line, dtype); then, with damage, the damage and fragment entries of
+:func:`damage_summary`, then the problem's ``meta["summary_extra"]`` and the
+caller's ``extra``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+
+import jax
+import numpy as np
+
+from .. import __version__
+from .gauges import gauge_units
+
+__all__ = ["provenance", "gauge_peaks", "damage_summary", "summary", "write_summary", "MAX_FRAGMENTS_LISTED"]
+
+# fragment masses listed one by one in summary.json (all of them are in result.h5)
+MAX_FRAGMENTS_LISTED = 200
+
+
+def provenance(argv=None):
+    """Versions, git hash (best effort), device and command line."""
+    try:
+        git = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                             cwd=os.path.dirname(__file__), timeout=5).stdout.strip() or None
+    except Exception:  # noqa: BLE001 - provenance is best effort
+        git = None
+    dev = jax.devices()[0]
+    return {
+        "jaxsph_version": __version__, "git_hash": git, "jax_version": jax.__version__,
+        "python": platform.python_version(), "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
+        "command_line": " ".join(argv if argv is not None else sys.argv),
+    }
+
+
+def gauge_peaks(res):
+    """``{gauge: {"peak_<unit>": max or None}}`` in output units."""
+    peaks = {}
+    for gg in res.sim.gauges:
+        sc, unit = gauge_units(gg.field)
+        vals = res.gauges[gg.name] * sc
+        peaks[gg.name] = {f"peak_{unit}": float(vals.max()) if len(vals) else None}
+    return peaks
+
+
+def damage_summary(sim, fr):
+    """Damage and fragment entries for a run with damage; ``fr`` is the
+    :class:`~jaxsph.damage.fragments.Fragments` of the final state."""
+    from ..damage.fragments import first_break_plane
+
+    st = sim.carry.state
+    out = {"damage_model": sim.static.damage, "n_fragments": int(fr.n),
+           "n_fragments_10plus": int(np.sum(np.asarray(fr.count) >= 10)),
+           "fragment_masses_g": [float(m) for m in fr.mass[:MAX_FRAGMENTS_LISTED]],
+           "fragment_masses_listed": int(min(fr.n, MAX_FRAGMENTS_LISTED)),
+           "mean_fragment_mass_g": float(fr.mass.mean()),
+           "n_broken_bonds": int(np.sum(np.asarray(st.D >= 1.0) & np.asarray(sim.geom.mask)) // 2)}
+    body = sim.meta.get("spall_body")
+    if body is not None:
+        x, t = first_break_plane(sim, body)
+        out["spall_plane_mm"] = None if x is None else round(10.0 * x, 4)
+        out["spall_time_us"] = t
+    return out
+
+
+def summary(res, error=None, extra=None, argv=None) -> dict:
+    """The ``summary.json`` record of the run ``res`` (a driver ``Result``)."""
+    sim = res.sim
+    peaks = gauge_peaks(res)
+    bal = res.energy_balance
+    out = {
+        "problem": sim.meta.get("problem"),
+        "impact_time_us": sim.meta.get("impact_time_us"),
+        "steps": res.steps, "dt_us": sim.dt, "t_end_us": float(res.time[-1]) if len(res.time) else 0.0,
+        "n_particles": sim.meta["n_particles"], "n_ghosts": sim.meta["n_ghosts"],
+        "n_bonds": sim.meta["n_bonds"], "dim": sim.static.dim,
+        "wall_s": round(res.wall_s, 3), "jit_s": round(res.jit_s, 3),
+        "gauges": peaks,
+        **{f"{k}_peak_GPa": v.get("peak_GPa") for k, v in peaks.items() if "peak_GPa" in v},
+        "energy_balance_max_rel": float(np.max(np.abs(bal)) / res.initial_energy)
+        if len(bal) and res.initial_energy else None,
+        "contact_reallocations": res.n_rebuild_reallocs,
+        "error": error,
+        "provenance": {**provenance(argv), "dtype": sim.meta["dtype"]},
+    }
+    if extra:
+        out.update(extra)
+    return out
+
+
+def write_summary(out_dir, res, error=None, extra=None, argv=None):
+    """Write :func:`summary` to ``out_dir/summary.json``."""
+    with open(os.path.join(out_dir, "summary.json"), "w") as f:
+        json.dump(summary(res, error, extra, argv), f, indent=2)
