@@ -148,6 +148,32 @@ def test_nan_is_reported_with_particle_step_and_field(tmp_path):
     assert (tmp_path / "nan" / "summary.json").exists()
 
 
+
+def test_writer_context_manager_keeps_records_on_an_exception(tmp_path):
+    """Leaving ``with RunWriter(...)`` by an exception before ``close`` closes
+    the files with the records appended so far and the exception in the
+    ``error`` attribute of ``result.h5`` (the exception is not swallowed)."""
+    from jaxsph import api
+    from jaxsph.output.writer import RunWriter
+
+    cfg = api.config_for("panov", dim=1)
+    sim = api.build(cfg)
+    ng = len(sim.gauges)
+    t, g = np.array([0.01, 0.02]), np.ones((2, ng)) * 0.01  # 0.01 Mbar = 1 GPa
+    e, m = np.zeros((2, 5)), np.zeros((2, 1))
+    with pytest.raises(KeyboardInterrupt):
+        with RunWriter(str(tmp_path / "w"), sim, snapshots=0) as w:
+            w.append(t, g, e, m, sim.carry)
+            raise KeyboardInterrupt
+    assert w.closed and not w.h5 and w.gcsv.closed and w.ecsv.closed
+    rows = (tmp_path / "w" / "gauges.csv").read_text().splitlines()
+    assert rows[1:] == ["0.010000," + ",".join(["1"] * ng), "0.020000," + ",".join(["1"] * ng)]
+    with h5py.File(tmp_path / "w" / "result.h5") as h:
+        assert h.attrs["error"] == "KeyboardInterrupt: "
+        assert list(h["time"][()]) == [0.01, 0.02]
+        assert list(h["gauges/pmma_3"][()]) == [1.0, 1.0]
+
+
 def test_bare_number_string_is_in_the_documented_unit():
     """``"0.18"`` for a GPa key is 0.18 GPa (as the plain number 0.18 and the
     CLI's --set are), not 0.18 in the internal unit (Mbar) — measured: the
