@@ -11,7 +11,8 @@ import pytest
 
 from conftest import arrival, panov_run
 from jaxsph import builder, materials
-from jaxsph.damage import bonds as damage
+from jaxsph import damage
+from jaxsph.damage.initiation import NormalTraction
 from jaxsph.builder import Body
 from jaxsph.damage.fragments import find_fragments, first_break_plane, fragments_of, mott_curve
 from jaxsph.time.step import Carry, step
@@ -48,7 +49,8 @@ def _history(sim, n_steps):
         xij = x[g.nbr] - x[:, None, :]
         nvec = xij / jnp.linalg.norm(jnp.where(g.mask[..., None], xij, 1.0), axis=-1, keepdims=True)
         sig = st.cauchy(with_q=False)
-        T.append(float(damage.bond_traction(sig, sig, nvec, g.nbr, "normal")[i, k]))
+        Ti, Tj = NormalTraction().ends(sig, sig, nvec, g.nbr)
+        T.append(float(0.5 * (Ti + Tj)[i, k]))
         carry = stepper(carry)
         D.append(float(carry.state.D[i, k]))
     return np.array(T), np.array(D), carry

@@ -1,7 +1,11 @@
-"""Named materials (thesis tables) and their construction from config values.
+"""Named materials (thesis tables), the model tables, and their construction
+from config values.
 
 Values are in the config's documented units (SI-friendly: g/cc, m/s, GPa);
 :func:`make_material` converts them to internal units (cm, g, µs, Mbar).
+``EOS_MODELS`` and ``STRENGTH_MODELS`` map a config name to a model class;
+each class declares its own config keys (``PARAMS``), so the material keys
+are the union of what the registered models need.
 
 Sources: OFHC copper and PMMA — thesis Tables 8.1-1/8.1-2 (SPEC §8).
 """
@@ -15,24 +19,30 @@ from .eos import LinearPolynomial, MieGruneisen
 from .material import Material
 from .strength import ElasticPlastic, Fluid
 
-__all__ = ["LIBRARY", "MATERIAL_KEYS", "make_material"]
+__all__ = ["LIBRARY", "MATERIAL_KEYS", "EOS_MODELS", "STRENGTH_MODELS", "make_material", "material_keys"]
 
-# key: (unit, dimension, doc)
-MATERIAL_KEYS = {
-    "eos": ("", None, 'equation of state: "gruneisen" or "linear"'),
-    "strength": ("", None, 'strength model: "elastic-plastic" (linear hardening) or "fluid"'),
-    "rho0": ("g/cm^3", "density", "reference density"),
-    "G": ("GPa", "stress", "shear modulus"),
-    "sigma0": ("MPa", "stress", "initial yield stress"),
-    "Ep": ("MPa", "stress", "linear plastic hardening modulus"),
-    "C": ("m/s", "velocity", "Grüneisen bulk sound speed"),
-    "S1": ("", "dimensionless", "Grüneisen Us-up slope S1"),
-    "S2": ("", "dimensionless", "Grüneisen S2"),
-    "S3": ("", "dimensionless", "Grüneisen S3"),
-    "gamma0": ("", "dimensionless", "Grüneisen gamma0"),
-    "a": ("", "dimensionless", "Grüneisen volume correction a"),
-    "K": ("GPa", "stress", 'bulk modulus of the "linear" EOS (C1); p = K mu'),
-}
+# config name -> model class (add a model here)
+EOS_MODELS = {"gruneisen": MieGruneisen, "linear": LinearPolynomial}
+STRENGTH_MODELS = {"elastic-plastic": ElasticPlastic, "fluid": Fluid}
+
+
+def material_keys():
+    """``{key: (unit, dimension, doc)}`` of a material table: the model
+    choices, the density, and every registered model's ``PARAMS``."""
+    keys = {
+        "eos": ("", None, "equation of state: " + " or ".join(f'"{k}"' for k in EOS_MODELS)),
+        "strength": ("", None, "strength model: " + " or ".join(f'"{k}"' for k in STRENGTH_MODELS)),
+        "rho0": ("g/cm^3", "density", "reference density"),
+    }
+    for cls in (*STRENGTH_MODELS.values(), *EOS_MODELS.values()):
+        for k, spec in cls.PARAMS.items():
+            if k in keys and keys[k][:2] != spec[:2]:
+                raise ValueError(f"material key {k!r} is declared with two units ({keys[k][0]!r}, {spec[0]!r})")
+            keys.setdefault(k, spec)
+    return keys
+
+
+MATERIAL_KEYS = material_keys()
 
 LIBRARY = {
     "ofhc_copper": {
@@ -49,8 +59,8 @@ LIBRARY = {
 
 
 def _q(cfg, key, name):
-    unit, dim, _ = MATERIAL_KEYS[key]
-    val = cfg[key]
+    unit, dim, _ = material_keys()[key]
+    val = cfg.get(key, 0.0)
     if isinstance(val, str):
         return U.parse_quantity(val, dim, key=f"materials.{name}.{key}")
     return U.parse_quantity(f"{val} {unit}".strip(), dim, key=f"materials.{name}.{key}")
@@ -58,28 +68,15 @@ def _q(cfg, key, name):
 
 def make_material(name: str, cfg: dict, dtype=jnp.float64) -> Material:
     """Build a :class:`Material` from a (validated) config table."""
-    a = lambda k: jnp.asarray(_q(cfg, k, name), dtype)  # noqa: E731
-    rho0 = a("rho0")
+    q = lambda k: jnp.asarray(_q(cfg, k, name), dtype)  # noqa: E731
+    rho0 = q("rho0")
     if float(rho0) <= 0:
         raise ValueError(f"materials.{name}.rho0 = {cfg['rho0']}: density must be positive")
-    if cfg["eos"] == "gruneisen":
-        if float(a("C")) <= 0:
-            raise ValueError(f"materials.{name}.C = {cfg['C']}: sound speed must be positive")
-        eos = MieGruneisen(rho0=rho0, C=a("C"), S1=a("S1"), S2=a("S2"), S3=a("S3"),
-                           gamma0=a("gamma0"), a=a("a"))
-    elif cfg["eos"] == "linear":
-        z = jnp.zeros((), dtype)
-        if float(a("K")) <= 0:
-            raise ValueError(f"materials.{name}.K = {cfg['K']}: bulk modulus must be positive")
-        eos = LinearPolynomial(C0=z, C1=a("K"), C2=z, C3=z, C4=z, C5=z, C6=z)
-    else:
-        raise ValueError(f"materials.{name}.eos = {cfg['eos']!r}: expected 'gruneisen' or 'linear'")
-    if cfg["strength"] == "elastic-plastic":
-        if float(a("G")) < 0 or float(a("sigma0")) < 0:
-            raise ValueError(f"materials.{name}: G and sigma0 must be non-negative")
-        strength = ElasticPlastic(G=a("G"), sigma0=a("sigma0"), Ep=a("Ep"))
-    elif cfg["strength"] == "fluid":
-        strength = Fluid()
-    else:
-        raise ValueError(f"materials.{name}.strength = {cfg['strength']!r}: expected 'elastic-plastic' or 'fluid'")
+    if cfg["eos"] not in EOS_MODELS:
+        raise ValueError(f"materials.{name}.eos = {cfg['eos']!r}: expected one of {', '.join(EOS_MODELS)}")
+    if cfg["strength"] not in STRENGTH_MODELS:
+        raise ValueError(f"materials.{name}.strength = {cfg['strength']!r}: expected one of "
+                         f"{', '.join(STRENGTH_MODELS)}")
+    eos = EOS_MODELS[cfg["eos"]].from_config(q, rho0, name)
+    strength = STRENGTH_MODELS[cfg["strength"]].from_config(q, name)
     return Material(rho0=rho0, eos=eos, strength=strength, name=name)

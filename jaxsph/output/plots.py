@@ -68,7 +68,7 @@ def plot_gauges(out_dir, res):
 
 def plot_damage(out_dir, sim):
     """``damage.png`` of the final state of ``sim``."""
-    from ..damage.bonds import particle_damage
+    from ..damage.base import particle_damage
     from ..damage.fragments import first_break_plane
 
     plt = _pyplot()

@@ -182,7 +182,7 @@ class RunWriter:
     def _write_damage(self, sim):
         """Bond damage and fragments of the final state into ``result.h5``;
         returns the :class:`~jaxsph.damage.fragments.Fragments`."""
-        from ..damage.bonds import particle_damage
+        from ..damage.base import particle_damage
         from ..damage.fragments import fragments_of, mott_curve
 
         st = sim.carry.state

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 
 from ..config import ConfigError, Key
 from ..sph.kernels import KERNELS
-from ..materials.library import LIBRARY, MATERIAL_KEYS, make_material
+from ..materials.library import EOS_MODELS, LIBRARY, MATERIAL_KEYS, STRENGTH_MODELS, make_material
 
 RUN_SCHEMA = {
     "run.dim": Key(1, doc="spatial dimension (2-D/3-D are extrusions with symmetry planes)", choices=(1, 2, 3), kind=int),
@@ -93,7 +93,7 @@ def material_schema(names):
         lib = LIBRARY[name]
         for k, (unit, dim, doc) in MATERIAL_KEYS.items():
             kind = str if dim is None else float
-            choices = {"eos": ("gruneisen", "linear"), "strength": ("elastic-plastic", "fluid")}.get(k)
+            choices = {"eos": tuple(EOS_MODELS), "strength": tuple(STRENGTH_MODELS)}.get(k)
             out[f"materials.{name}.{k}"] = Key(lib[k], unit, dim, doc, choices=choices, kind=kind)
     return out
 

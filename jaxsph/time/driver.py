@@ -85,30 +85,10 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     the writer has received everything computed so far.
     """
     dt = sim.dt
-    n_steps = int(math.ceil(t_end / dt - 1e-6))
-    n_inner = max(1, int(round((output_dt or dt) / dt)))
-    n_out = int(math.ceil(n_steps / n_inner))
-    per_chunk = max(1, min(n_out, chunk_steps // n_inner))
-    # prefer a chunk length that divides n_out (one compilation)
-    for c in range(per_chunk, max(1, per_chunk // 2) - 1, -1):
-        if n_out % c == 0:
-            per_chunk = c
-            break
-    bar = None
-    if progress:
-        try:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=n_out * n_inner, unit="step", desc="jaxsph", leave=False, disable=None)  # off when not a tty
-        except ImportError:  # pragma: no cover - tqdm is a dependency
-            bar = None
-    ts, gs, es, ms = [], [], [], []
-    carry = sim.carry
-    done = 0
+    n_inner, n_out, per_chunk = _chunk_plan(dt, t_end, output_dt, chunk_steps)
+    bar = _progress_bar(n_out * n_inner) if progress else None
+    recs, carry, done, reallocs, jit_s, err_msg = [], sim.carry, 0, 0, None, None
     t0 = time.perf_counter()
-    jit_s = 0.0
-    reallocs = 0
-    first = True
-    err_msg = None
     while done < n_out:
         m = min(per_chunk, n_out - done)
         every = getattr(writer, "snap_every", None)
@@ -119,9 +99,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
         tc = time.perf_counter()
         new, rec = advance(carry, sim.params, sim.geom, sim.static, m, n_inner)
         rec = jax.tree_util.tree_map(np.asarray, rec)
-        if first:
-            jit_s = time.perf_counter() - tc
-            first = False
+        jit_s = time.perf_counter() - tc if jit_s is None else jit_s
         if bool(new.clist.overflow):
             if not allow_growth:
                 raise SimulationError(
@@ -134,24 +112,10 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
             if reallocs > 20:
                 raise SimulationError("contact list keeps overflowing; particles are clustering (check the input)")
             continue  # re-run this chunk with the larger list
-        # keep what is valid; find the first failed check
-        err = new.errors
-        bad_step = min([s for s in (int(err.cfl_step), int(err.nan_step)) if s >= 0], default=-1)
-        if bad_step >= 0:
-            keep = max(0, (bad_step - int(carry.step)) // n_inner)
-            rec = jax.tree_util.tree_map(lambda a: a[:keep], rec)
-            if int(err.nan_step) >= 0 and int(err.nan_step) == bad_step:
-                err_msg = (f"non-finite {NAN_FIELDS[int(err.nan_field)]} at particle {int(err.nan_particle)}"
-                           f" ({_body_of(sim, int(err.nan_particle))}), step {int(err.nan_step)},"
-                           f" t = {(int(err.nan_step) + 1) * dt:.4g} us")
-            else:
-                err_msg = (f"CFL violated at particle {int(err.cfl_particle)} ({_body_of(sim, int(err.cfl_particle))}),"
-                           f" step {int(err.cfl_step)}, t = {(int(err.cfl_step) + 1) * dt:.4g} us:"
-                           f" dt = {dt:.4g} us is {float(err.cfl_ratio):.2f} x the stable step;"
-                           " lower run.cfl or set run.dt")
-        ts.append(rec[0]); gs.append(rec[1]); es.append(rec[2]); ms.append(rec[3])
+        rec, err_msg = _keep_valid(sim, carry, new.errors, rec, n_inner)
+        recs.append(rec)
         if writer is not None:
-            writer.append(rec[0], rec[1], rec[2], rec[3], new)
+            writer.append(*rec, new)
         if bar is not None:
             bar.update(m * n_inner)
         carry = new
@@ -160,19 +124,63 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
             break
     if bar is not None:
         bar.close()
-    wall = time.perf_counter() - t0
-    sim = dataclasses.replace(sim, carry=carry)
-    cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)  # noqa: E731
-    g = cat(gs, (0, len(sim.gauges)))
-    res = Result(time=cat(ts, (0,)), gauges={gg.name: g[:, k] for k, gg in enumerate(sim.gauges)},
-                 energy=cat(es, (0, 5)), momentum=cat(ms, (0, sim.static.dim)), sim=sim,
-                 steps=int(carry.step), wall_s=wall, jit_s=jit_s, n_rebuild_reallocs=reallocs,
-                 initial_energy=_initial_energy_from(sim))
+    res = _result(dataclasses.replace(sim, carry=carry), recs, time.perf_counter() - t0, jit_s or 0.0, reallocs)
     if writer is not None:
         writer.close(res, error=err_msg)
     if err_msg:
         raise SimulationError(err_msg)
     return res
+
+
+def _chunk_plan(dt, t_end, output_dt, chunk_steps):
+    """``(n_inner, n_out, per_chunk)``: steps per output, outputs, outputs per
+    jitted chunk (preferring a chunk length that divides ``n_out``: one
+    compilation)."""
+    n_steps = int(math.ceil(t_end / dt - 1e-6))
+    n_inner = max(1, int(round((output_dt or dt) / dt)))
+    n_out = int(math.ceil(n_steps / n_inner))
+    per_chunk = max(1, min(n_out, chunk_steps // n_inner))
+    for c in range(per_chunk, max(1, per_chunk // 2) - 1, -1):
+        if n_out % c == 0:
+            return n_inner, n_out, c
+    return n_inner, n_out, per_chunk
+
+
+def _progress_bar(total):
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    return tqdm(total=total, unit="step", desc="jaxsph", leave=False, disable=None)  # off when not a tty
+
+
+def _keep_valid(sim, carry, err, rec, n_inner):
+    """The records before the first failed check of a chunk, and its message
+    (``None`` when every check passed)."""
+    dt = sim.dt
+    bad_step = min([s for s in (int(err.cfl_step), int(err.nan_step)) if s >= 0], default=-1)
+    if bad_step < 0:
+        return rec, None
+    keep = max(0, (bad_step - int(carry.step)) // n_inner)
+    rec = jax.tree_util.tree_map(lambda a: a[:keep], rec)
+    if int(err.nan_step) >= 0 and int(err.nan_step) == bad_step:
+        return rec, (f"non-finite {NAN_FIELDS[int(err.nan_field)]} at particle {int(err.nan_particle)}"
+                     f" ({_body_of(sim, int(err.nan_particle))}), step {int(err.nan_step)},"
+                     f" t = {(int(err.nan_step) + 1) * dt:.4g} us")
+    return rec, (f"CFL violated at particle {int(err.cfl_particle)} ({_body_of(sim, int(err.cfl_particle))}),"
+                 f" step {int(err.cfl_step)}, t = {(int(err.cfl_step) + 1) * dt:.4g} us:"
+                 f" dt = {dt:.4g} us is {float(err.cfl_ratio):.2f} x the stable step;"
+                 " lower run.cfl or set run.dt")
+
+
+def _result(sim, recs, wall, jit_s, reallocs):
+    def cat(k, shape):
+        return np.concatenate([r[k] for r in recs]) if recs else np.zeros(shape)
+    g = cat(1, (0, len(sim.gauges)))
+    return Result(time=cat(0, (0,)), gauges={gg.name: g[:, k] for k, gg in enumerate(sim.gauges)},
+                  energy=cat(2, (0, 5)), momentum=cat(3, (0, sim.static.dim)), sim=sim,
+                  steps=int(sim.carry.step), wall_s=wall, jit_s=jit_s, n_rebuild_reallocs=reallocs,
+                  initial_energy=_initial_energy_from(sim))
 
 
 def _initial_energy_from(sim):

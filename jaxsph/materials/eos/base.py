@@ -17,6 +17,7 @@ Units: cm, g, µs (stress in Mbar).  Sources: DYNA3D user manual EOS 1, 2 (JWL),
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -26,7 +27,19 @@ __all__ = ["AbstractEOS", "eos_bulk_modulus"]
 
 
 class AbstractEOS(eqx.Module):
-    """Interface: pressure coefficients ``(A, B)`` with ``p = A + B E``."""
+    """Interface: pressure coefficients ``(A, B)`` with ``p = A + B E``.
+
+    ``PARAMS`` maps the model's config keys to (documented unit, dimension,
+    doc); :meth:`from_config` builds the model from them (``q(key)`` gives a
+    key's value in internal units as an array).  Adding an EOS: a final
+    subclass in its own file and one entry in
+    ``jaxsph.materials.library.EOS_MODELS``."""
+
+    PARAMS: ClassVar[dict] = {}
+
+    @classmethod
+    def from_config(cls, q, rho0, name):
+        return cls(**{k: q(k) for k in cls.PARAMS})
 
     @abc.abstractmethod
     def coefficients(self, J):

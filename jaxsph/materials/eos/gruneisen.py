@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 
@@ -21,6 +23,15 @@ class MieGruneisen(AbstractEOS):
 
     tension (μ < 0): ``p = ρ0 C² μ + (γ0 + a μ) E``.
     """
+
+    PARAMS: ClassVar[dict] = {
+        "C": ("m/s", "velocity", "Grüneisen bulk sound speed"),
+        "S1": ("", "dimensionless", "Grüneisen Us-up slope S1"),
+        "S2": ("", "dimensionless", "Grüneisen S2"),
+        "S3": ("", "dimensionless", "Grüneisen S3"),
+        "gamma0": ("", "dimensionless", "Grüneisen gamma0"),
+        "a": ("", "dimensionless", "Grüneisen volume correction a"),
+    }
 
     rho0: jax.Array  # g/cm³
     C: jax.Array  # bulk sound speed, cm/µs
@@ -41,6 +52,12 @@ class MieGruneisen(AbstractEOS):
         A = jnp.where(mu > 0, num / den**2, rc2 * mu)
         B = self.gamma0 + self.a * mu
         return A, B
+
+    @classmethod
+    def from_config(cls, q, rho0, name):
+        if float(q("C")) <= 0:
+            raise ValueError(f"materials.{name}.C = {float(q('C')) * 1e4:g} m/s: sound speed must be positive")
+        return cls(rho0=rho0, C=q("C"), S1=q("S1"), S2=q("S2"), S3=q("S3"), gamma0=q("gamma0"), a=q("a"))
 
     def reference_bulk_modulus(self):
         return self.rho0 * self.C**2

@@ -26,6 +26,12 @@ class AbstractStrength(eqx.Module):
     """Interface of a strength model (units: Mbar)."""
 
     history: ClassVar[tuple[str, ...]] = ()  # names of the per-particle history fields the model needs
+    PARAMS: ClassVar[dict] = {}  # config key -> (documented unit, dimension, doc)
+
+    @classmethod
+    def from_config(cls, q, name):
+        """The model from its config keys (``q(key)``: the value in internal units)."""
+        return cls(**{k: q(k) for k in cls.PARAMS})
 
     @abc.abstractmethod
     def shear_modulus(self, pt):
