@@ -2,12 +2,14 @@
 
 Three kinds of data (STYLE.md):
 
-- :class:`Params` — every physical constant that might be calibrated, as array
-  leaves (``jax.grad`` with respect to any of them works);
+- :class:`Params` — the model objects (materials, contact, the fracture
+  model, hourglass control), each a final class chosen once at set-up, and
+  every physical constant that might be calibrated, as array leaves
+  (``jax.grad`` with respect to any of them works);
 - :class:`Geometry` — reference-configuration arrays fixed at set-up (masses,
   bonds, kernel gradients, ghosts, boundary conditions, gauges); arrays, but
   not meant to be differentiated;
-- :class:`Static` — counts, dimension, model switches, capacities
+- :class:`Static` — counts, dimension, capacities, numerical flags
   (``eqx.field(static=True)``; changing them recompiles);
 
 and :class:`State`, the evolving particle fields.  Units: cm, g, µs, Mbar.
