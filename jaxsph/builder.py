@@ -142,6 +142,8 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     table = _bonds.build_bonds(X, h, body, kern.kappa, ghosts)
     se = np.concatenate([spacing, spacing[ghosts.src]])
     V0 = se**dim
+    # set-up data of the fracture model that depends on the reference configuration (nonlocal rows)
+    damage = damage.prepare(X, V0[:n], body)
     rho_b = np.array([float(materials[b.material].rho0) for b in bodies])
     mass = rho_b[body] * V0[:n]
     K_c, rho_c, c_c, dt = _moduli_and_time_step(bodies, materials, body, ghosts, spacing, numerics.cfl, dt, output_dt)

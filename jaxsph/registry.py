@@ -17,7 +17,7 @@ from .boundaries.contact import Contact
 from .solvers.tlsph import Hourglass
 
 __all__ = ["DAMAGE_LAWS", "TRACTIONS", "GATES", "AREAS", "BREAKS", "SOFTENINGS", "make_damage", "make_contact",
-           "make_hourglass", "damage_from"]
+           "make_hourglass", "damage_from", "NONLOCAL_TRACTION"]
 
 # damage.model
 DAMAGE_LAWS = {
@@ -30,9 +30,14 @@ DAMAGE_LAWS = {
     "cochran-banner-total": lambda r, f: dmg.CochranBannerTotal(d_crit=f(r["damage.d_crit"])),
     "mod-a": lambda r, f: dmg.ModA(d_crit=f(r["damage.d_crit"])),
     "mod-b": lambda r, f: dmg.ModB(d_crit=f(r["damage.d_crit"])),
+    "cochran-banner-nonlocal": lambda r, f: dmg.CochranBannerNonlocal(d_crit=f(r["damage.d_crit"]),
+                                                                      length=f(r["damage.length"])),
 }
 # damage.initiation
 TRACTIONS = {"normal": lambda r, f: dmg.NormalTraction(), "thesis": lambda r, f: dmg.ThesisTraction()}
+# damage.nonlocal_traction: wraps the traction of damage.initiation (averaging rows set by prepare)
+NONLOCAL_TRACTION = {False: lambda t, r, f: t,
+                     True: lambda t, r, f: dmg.NonlocalTraction(inner=t, length=f(r["damage.length"]))}
 # damage.growth
 GATES = {"flag": lambda r, f: dmg.FlagGate(), "traction": lambda r, f: dmg.TractionGate()}
 # damage.area
@@ -53,7 +58,8 @@ DAMAGE_DEFAULTS = {"damage.model": "cochran-banner", "damage.spall_strength": 0.
                    "damage.steps_to_failure": 20.0, "damage.initiation": "normal", "damage.area": "normalised",
                    "damage.constant_area": 1.0, "damage.break": "none", "damage.theta": 180.0,
                    "damage.volume": "bond", "damage.growth": "flag", "damage.softening": "connectivity",
-                   "damage.smooth": False, "damage.width": 0.02}
+                   "damage.smooth": False, "damage.width": 0.02, "damage.length": 0.05, "damage.overstress": 0.0,
+                   "damage.nonlocal_traction": False}
 
 
 def make_damage(res, f) -> dmg.AbstractDamage:
@@ -63,10 +69,14 @@ def make_damage(res, f) -> dmg.AbstractDamage:
         return dmg.NoDamage()
     return dmg.BondDamage(
         spall_strength=f(res["damage.spall_strength"]), law=law(res, f),
-        traction=TRACTIONS[res["damage.initiation"]](res, f), gate=GATES[res["damage.growth"]](res, f),
+        traction=NONLOCAL_TRACTION[bool(res["damage.nonlocal_traction"])](
+            TRACTIONS[res["damage.initiation"]](res, f), res, f),
+        gate=GATES[res["damage.growth"]](res, f),
         area=AREAS[res["damage.area"]](res, f), breaking=BREAKS[res["damage.break"]](res, f),
         softening=SOFTENINGS[res["damage.softening"]](res, f),
         width=f(res["damage.width"]) if res["damage.smooth"] else None,
+        # damage.overstress: 0 is the hard flag (no leaf, the default step unchanged)
+        overstress=f(res["damage.overstress"]) if res["damage.overstress"] > 0 else None,
     )
 
 

@@ -11,12 +11,12 @@ from jaxsph.sph.ghosts import extended_positions
 from jaxsph.sph.linalg import det
 
 
-def _bar(law, dim=1, **choices):
-    """A 6-particle copper bar with the damage model ``law`` and config-named
-    choices (``area="interaction"``, ``growth="traction"``, ...)."""
+def _bar(law, dim=1, n=6, dx=0.005, **choices):
+    """An ``n``-particle copper bar (spacing ``dx`` cm) with the damage model
+    ``law`` and config-named choices (``area="interaction"``,
+    ``growth="traction"``, ``length=0.1``, ...; internal units)."""
     cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
-    dx = 0.005
-    X = builder.lattice_block([0.0] * dim, [6 * dx] * dim, dx, dim)
+    X = builder.lattice_block([0.0] * dim, [n * dx] * dim, dx, dim)
     return builder.assemble([Body("bar", X, dx, 0)], (cu,), dim=dim, damage=registry.damage_from(law, **choices))
 
 
@@ -252,3 +252,123 @@ def test_traction_gate_needs_both_ends_above_spall_strength():
         np.testing.assert_allclose(np.asarray(D)[mean_above], expect, rtol=1e-12)
         both = m & hi[:, None] & hi[np.clip(nbr, 0, n - 1)]
         np.testing.assert_allclose(np.asarray(D)[both], 1.0 / 20.0, rtol=1e-12)
+
+
+def test_nonlocal_law_uniform_stretch_is_spacing_and_step_free():
+    """cochran-banner-nonlocal under a uniform stretch rate ε̇ (v = ε̇ X), hand
+    calculation: every bond has l̇/l = ε̇/(1 - ε̇Δt) over the last step, the
+    ℓ_c-average is the same (rows normalised), ẇ = ℓ_c l̇/l and
+    ΔD = Δt (ẇ/c)^{2/3} c/D_crit on every bond (rtol 1e-10), the same at two
+    spacings (ℓ_c fixed, 0.1 cm); two half steps give the full step (exactly
+    the same formula with Δt/2 in the backward difference, rtol 1e-10; the
+    two differ only by its O(ε̇Δt) ≈ 3e-5 change, checked at rtol 1e-4)."""
+    rate, lc = 0.01, 0.1
+    Ds = []
+    for dx in (0.01, 0.005):
+        sim = _bar("cochran-banner-nonlocal", n=40, dx=dx, length=lc)
+        g = sim.geom
+        X = np.asarray(g.X[:, 0])
+        st = dataclasses.replace(_loaded(sim, -0.02, 0.0), v=jnp.asarray((rate * X)[:, None]))
+        D, flag, S = _update(sim, st)
+        m = np.asarray(g.mask)
+        dt = float(sim.params.dt)
+        c = float(g.c_c[0])
+        d_crit = float(sim.params.damage.law.d_crit)
+        wdot = lc * rate / (1.0 - rate * dt)
+        expect = dt * (wdot / c) ** (2 / 3) * c / d_crit
+        np.testing.assert_allclose(np.asarray(D)[m], expect, rtol=1e-10)
+        Ds.append(float(np.asarray(D)[m][0]) / dt)
+        half = dataclasses.replace(sim, params=dataclasses.replace(sim.params, dt=sim.params.dt / 2))
+        st_h = dataclasses.replace(_loaded(half, -0.02, 0.0), v=jnp.asarray((rate * X)[:, None]))
+        D1, f1, S1 = _update(half, st_h)
+        st_h2 = dataclasses.replace(st_h, D=D1, flag=f1, S=S1)
+        D2 = _update(half, st_h2)[0]
+        wh = lc * rate / (1.0 - rate * dt / 2)
+        np.testing.assert_allclose(np.asarray(D2)[m], dt * (wh / c) ** (2 / 3) * c / d_crit, rtol=1e-10)
+        np.testing.assert_allclose(np.asarray(D2)[m], np.asarray(D)[m], rtol=1e-4)
+    np.testing.assert_allclose(Ds[0], Ds[1], rtol=1e-4)  # the damage rate: no spacing in it
+
+
+def test_nonlocal_opening_rate_of_a_crack_is_its_opening_rate():
+    """One plane opening at δ̇ (left half at rest, right half at δ̇): the
+    particles' mean bond stretch rates integrate to δ̇ (Σ ℓ e_i = δ̇, 1-D,
+    exact up to the backward difference, δ̇Δt/ℓ ≈ 6e-5: rtol 1e-4), and the ℓ_c-averaged
+    ẇ = ℓ_c ē of the two particles at the crack is δ̇ within 1 % for
+    ℓ_c = 20 ℓ (Gaussian s = ℓ_c/sqrt(2π); their offsets ±ℓ/2 … ±3ℓ/2 from the
+    plane cost exp(-(ℓ/s)²/8)-type factors, < 1 %), at two spacings."""
+    for dx in (0.01, 0.005):
+        n = 160
+        sim = _bar("cochran-banner-nonlocal", n=n, dx=dx, length=20 * dx)
+        g = sim.geom
+        v = np.where(np.arange(n) >= n // 2, 1e-4, 0.0)
+        st = dataclasses.replace(_loaded(sim, -0.02, 0.0), v=jnp.asarray(v[:, None]))
+        x = g.X + st.u
+        xe = extended_positions(x, g)
+        xij = xe[g.nbr] - x[:, None, :]
+        l = jnp.sqrt(jnp.sum(xij**2, -1))
+        vij = st.v[g.nbr] - st.v[:, None, :]
+        lprev = jnp.sqrt(jnp.sum((xij - sim.params.dt * vij) ** 2, -1))
+        rate = (l - lprev) / (lprev * sim.params.dt)
+        wt = jnp.where(g.mask, g.w0 * g.V0[g.nbr], 0.0)
+        e = np.asarray(jnp.sum(wt * jnp.where(g.mask, rate, 0.0), 1) / jnp.sum(wt, 1))
+        np.testing.assert_allclose(np.sum(e * dx), 1e-4, rtol=1e-4)
+        dm = sim.params.damage
+        b = dm._bond_fields(st, g, sim.static, sim.params.dt, xij, l, det(st.F))
+        w = np.asarray(dm.law.opening_rate(b))
+        np.testing.assert_allclose(w[n // 2 - 1: n // 2 + 1], 1e-4, rtol=1e-2)
+
+
+def test_nonlocal_rows_are_the_normalised_gaussian():
+    """The averaging rows of a long 1-D bar: each sums to 1, and an interior
+    row's centre weight is the 1-D marginal of the Gaussian (s = ℓ_c/sqrt(2π))
+    at 0 times ℓ over the part of it the 3 s cut keeps, the cells out to
+    L = (⌊3s/ℓ⌋ + ½)ℓ: ℓ/(ℓ_c erf(L/(s√2))) (midpoint rule of a Gaussian with
+    s = 8 ℓ, measured 2e-5 off: rtol 1e-4; without the cut 0.05, 3e-3 off)."""
+    import math
+
+    dx, lc = 0.005, 0.1
+    sim = _bar("cochran-banner-nonlocal", n=200, dx=dx, length=lc)
+    w = np.asarray(sim.params.damage.law.w)
+    idx = np.asarray(sim.params.damage.law.idx)
+    np.testing.assert_allclose(w.sum(1), 1.0, rtol=1e-12)
+    i = 100
+    centre = w[i][idx[i] == i].sum()
+    s = lc / math.sqrt(2 * math.pi)
+    L = (math.floor(3 * s / dx) + 0.5) * dx
+    np.testing.assert_allclose(centre, dx / (lc * math.erf(L / (s * math.sqrt(2)))), rtol=1e-4)
+
+
+def test_nonlocal_traction_of_a_uniform_stress_is_the_local_one():
+    """``nonlocal_traction``: the averaged stress of a uniform stress is that
+    stress (rows normalised), so the flags equal the local traction's on
+    both sides of Σ (exactly)."""
+    for p in (-0.99, -1.01):
+        out = []
+        for nl in (False, True):
+            sim = _bar("cochran-banner", n=40, nonlocal_traction=nl, length=0.05)
+            st = _loaded(sim, p * float(sim.params.damage.spall_strength), 0.01)
+            out.append(np.asarray(_update(sim, st)[1]))
+        np.testing.assert_array_equal(out[0], out[1])
+        assert out[1][np.asarray(sim.geom.mask)].min() == (1.0 if p < -1 else 0.0)
+
+
+def test_overstress_ramp_is_continuous_at_the_spall_strength():
+    """``overstress = r``: at uniform tension T = Σ(1 + ε) the initiation
+    (flag) is clip(ε/r, 0, 1) and, with the flag gate and the particles'
+    tr d, the damage of the step is ε/r times that at full initiation
+    (closed form; rtol 1e-8, round-off of T - Σ at ε = 1e-6): both → 0 as
+    ε → 0, where the hard flag (r = 0) jumps to 1 at any ε > 0."""
+    r = 0.5
+    ramp = _bar("cochran-banner", overstress=r, volume="particles")
+    hard = _bar("cochran-banner", volume="particles")
+    m = np.asarray(ramp.geom.mask)
+    sig = float(ramp.params.damage.spall_strength)
+    D_full = np.asarray(_update(ramp, _loaded(ramp, -sig * (1 + 2 * r), 0.02))[0])[m]
+    assert D_full.min() > 0
+    for eps in (0.3, 1e-2, 1e-4, 1e-6):
+        D, flag, _ = _update(ramp, _loaded(ramp, -sig * (1 + eps), 0.02))
+        np.testing.assert_allclose(np.asarray(flag)[m], eps / r, rtol=1e-8)
+        np.testing.assert_allclose(np.asarray(D)[m], eps / r * D_full, rtol=1e-8)
+        assert np.all(np.asarray(_update(hard, _loaded(hard, -sig * (1 + eps), 0.02))[1])[m] == 1.0)
+    D0, flag0, _ = _update(ramp, _loaded(ramp, -sig, 0.02))
+    assert np.all(np.asarray(flag0) == 0.0) and np.all(np.asarray(D0) == 0.0)

@@ -5,10 +5,13 @@
 - :mod:`.model` — :class:`BondDamage`, composed of one final class per
   choice from :mod:`.initiation` (traction, growth gate), :mod:`.growth`
   (laws), :mod:`.area`, :mod:`.breaks`, :mod:`.softening`;
+- :mod:`.averaging` — nonlocal averaging over ℓ_c, the
+  ``cochran-banner-nonlocal`` law and the nonlocal traction (issue #11);
 - :mod:`.fragments` — connected components over intact bonds.
 """
 
 from .area import ConstantArea, InteractionArea, NormalisedArea, normalised_area
+from .averaging import CochranBannerNonlocal, NonlocalTraction, nonlocal_mean, nonlocal_weights
 from .base import AbstractDamage, BondWeights, NoDamage, broken, lost_particles, particle_damage
 from .breaks import Angular, BondBreak, MaximumDamage, NoBreak
 from .fragments import find_fragments, first_break_plane, fragments_of, mott_curve
@@ -23,4 +26,5 @@ __all__ = ["AbstractDamage", "NoDamage", "BondDamage", "BondWeights", "broken", 
            "Linear", "CochranBanner", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
            "ModB", "NormalTraction", "ThesisTraction", "FlagGate", "TractionGate", "NormalisedArea",
            "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "Angular",
-           "Connectivity", "StressSoftening", "ReferenceSoftening"]
+           "Connectivity", "StressSoftening", "ReferenceSoftening", "CochranBannerNonlocal", "NonlocalTraction",
+           "nonlocal_mean", "nonlocal_weights"]

@@ -71,6 +71,13 @@ class AbstractDamage(eqx.Module):
     def update(self, state, geom, params, static, x_ext, x, J):
         """``(D, flag, S, l_touch)`` for the next step."""
 
+    def prepare(self, X, V0, body) -> "AbstractDamage":
+        """The model with the set-up data that depends on the reference
+        configuration (``X [N, d]`` cm, ``V0 [N]``, ``body [N]`` ids; numpy,
+        real particles), e.g. nonlocal averaging rows.  Called once by
+        ``builder.assemble``; default: the model itself."""
+        return self
+
     def check(self, dim: int) -> None:
         """Refuse a model that cannot run in ``dim`` dimensions (ValueError)."""
 

@@ -39,6 +39,9 @@ relative width (``None``: hard).
   The bond's own opening rate (rather than the particles' ``tr d``) sees the
   crack open even after ``(1 - D)`` has removed the bond from its
   particles' ``F``, which is what localises failure.
+- :class:`~.averaging.CochranBannerNonlocal` (issue #11): the rate form with
+  the void-opening rate over a fixed gauge length ``ℓ_c`` (see
+  :mod:`.averaging`).
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ import jax
 import jax.numpy as jnp
 
 __all__ = ["BondFields", "AbstractGrowthLaw", "Linear", "CochranBanner", "CochranBannerVolume",
-           "CochranBannerThesis", "CochranBannerTotal", "ModA", "ModB", "POW_SCALE"]
+           "CochranBannerThesis", "CochranBannerTotal", "ModA", "ModB", "POW_SCALE", "pow23"]
 
 POW_SCALE = 1e-3  # the smooth 2/3 power's offset is POW_SCALE * width
 
@@ -73,7 +76,10 @@ class BondFields(NamedTuple):
     current length ``l``, the length one step earlier ``lprev``, its
     increase ``dl = max(l - lprev, 0)``, the step ``dt``, current volumes
     ``V [N]`` and ``Ve [Ne]``, ``tr d`` as ``trd [N]`` and ``trde [Ne]``, the
-    normalising area ``A``, the bond's mean sound speed ``c``, ``nbr``.
+    normalising area ``A``, the bond's mean sound speed ``c``, ``nbr``; the
+    reference bond ``mask`` and kernel ``w0 [N, K]``, reference volumes
+    ``V0e [Ne]``, spacings ``spacing [N]`` and ``ghost_src [Ng]`` (a ghost's
+    real particle, to extend a per-particle field).
     Laws use what they need; XLA drops the rest."""
 
     l: jax.Array
@@ -87,6 +93,11 @@ class BondFields(NamedTuple):
     A: jax.Array
     c: jax.Array
     nbr: jax.Array
+    mask: jax.Array
+    w0: jax.Array
+    V0e: jax.Array
+    spacing: jax.Array
+    ghost_src: jax.Array
 
     def dcb(self):
         """Thesis opening ``D_CB = max(dV/A, 0)``, ``dV = Δt/2 (V_i tr d_i + V_j tr d_j)``."""
@@ -95,6 +106,12 @@ class BondFields(NamedTuple):
 
 
 class AbstractGrowthLaw(eqx.Module):
+    def prepare(self, X, V0, body):
+        """The law with its set-up data for reference positions ``X [N, d]``,
+        volumes ``V0 [N]``, body ids ``body [N]`` (numpy; called once by
+        ``builder.assemble``).  Default: none needed."""
+        return self
+
     @abc.abstractmethod
     def grow(self, g, D, S, b: BondFields, width):
         """``(D, S)`` after one step (before clipping and the pair max)."""

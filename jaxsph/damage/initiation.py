@@ -15,6 +15,9 @@ bond grows whenever its law says) or :class:`TractionGate` (only while the
 present traction at *both* ends exceeds Σ, so the release from a nearby crack
 arrests it — with the mean the damaged zone ate its released neighbours as
 a front, measured in the expanding ring).
+
+:class:`~.averaging.NonlocalTraction` wraps a traction model to take it from
+the stress averaged over ``ℓ_c`` (``damage.nonlocal_traction``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,14 @@ def _end_vectors(sigma, sigma_e, nvec, nbr):
 
 
 class AbstractTraction(eqx.Module):
+    def prepare(self, X, V0, body):
+        """The traction with its set-up data (see ``AbstractGrowthLaw.prepare``); default: none."""
+        return self
+
+    def stress(self, sigma):
+        """The stress ``[N, d, d]`` the end tractions are taken from; default: ``σ`` itself."""
+        return sigma
+
     @abc.abstractmethod
     def ends(self, sigma, sigma_e, nvec, nbr):
         """``(T_i, T_j)`` ``[N, K]`` from ``σ [N, d, d]``, the extended

@@ -19,6 +19,12 @@ softening (:mod:`.softening`).  ``width`` is the relative width of the
 differentiable mode (``None``: the hard model): the flag becomes a sigmoid of
 ``(T - Σ)/(width·Σ)``, the 2/3 power gets a finite slope at 0, a broken bond
 keeps the weight floor ``0.05·width`` and contact switches on smoothly.
+``overstress = r`` (``damage.overstress``, hard mode only): the initiation is
+the ramp ``clip((T - Σ)/(rΣ), 0, 1)`` instead of the step ``T > Σ`` (the flag
+its running max; with the traction gate the present value gates the growth),
+so damage starts continuously from zero at ``T = Σ``.  Parts that need
+set-up data from the reference configuration (the nonlocal law and traction,
+:mod:`.averaging`) get it in :meth:`BondDamage.prepare`.
 """
 
 from __future__ import annotations
@@ -51,6 +57,11 @@ class BondDamage(AbstractDamage):
     breaking: AbstractBreakCriterion = NoBreak()
     softening: AbstractSoftening = Connectivity()
     width: jax.Array | None = None  # differentiable mode (None: hard)
+    overstress: jax.Array | None = None  # ramp r: initiation clip((T - Σ)/(rΣ), 0, 1) (None: the hard flag)
+
+    def prepare(self, X, V0, body):
+        return eqx.tree_at(lambda m: (m.law, m.traction), self,
+                           (self.law.prepare(X, V0, body), self.traction.prepare(X, V0, body)))
 
     def check(self, dim: int) -> None:
         self.breaking.check(dim)
@@ -97,6 +108,9 @@ class BondDamage(AbstractDamage):
     def _above(self, T, sig, dtype):
         if self.width is not None:  # relative width: the flag rises over ±width·Σ around T = Σ
             return jax.nn.sigmoid((T - sig) / (self.width * sig))
+        if self.overstress is not None:
+            # overstress ramp: 0 at T = Σ, 1 at T = (1 + r) Σ, continuous in Σ (issue #11)
+            return jnp.clip((T - sig) / (self.overstress * sig), 0.0, 1.0)
         return (T > sig).astype(dtype)
 
     def update(self, state, geom, params, static, x_ext, x, J):
@@ -110,7 +124,7 @@ class BondDamage(AbstractDamage):
         l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
         nvec = xij / l[..., None]
 
-        sigma = st.cauchy(with_q=False)
+        sigma = self.traction.stress(st.cauchy(with_q=False))
         Ti, Tj = self.traction.ends(sigma, extend_tensor(sigma, geom), nvec, geom.nbr)
         T = 0.5 * (Ti + Tj)
         sig = self.spall_strength * geom.strength_scale
@@ -137,4 +151,5 @@ class BondDamage(AbstractDamage):
         c = 0.5 * (geom.c_c[: static.n, None] + geom.c_c[geom.nbr])
         return BondFields(l=l, lprev=lprev, dl=jnp.maximum(l - lprev, 0.0), dt=dt, V=V, Ve=extend_scalar(V, geom),
                           trd=trd, trde=extend_scalar(trd, geom), A=self.area.of(geom, st.D.shape), c=c,
-                          nbr=geom.nbr)
+                          nbr=geom.nbr, mask=geom.mask, w0=geom.w0, V0e=geom.V0, spacing=geom.spacing[: static.n],
+                          ghost_src=geom.ghost_src)

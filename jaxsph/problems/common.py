@@ -76,6 +76,13 @@ DAMAGE_SCHEMA = {
     "damage.scatter": Key(0.0, "", "dimensionless", "relative scatter of a seeded per-bond multiplier of Σ (flaws)",
                           nonnegative=True),
     "damage.seed": Key(0, doc="seed of the per-bond Σ scatter", kind=int),
+    "damage.length": Key(0.5, "mm", "length", "cochran-banner-nonlocal: gauge length ℓ_c of the void-opening rate "
+                         "(Gaussian nonlocal average, s = ℓ_c/sqrt(2π); 0 = the particle spacing, local)",
+                         nonnegative=True),
+    "damage.overstress": Key(0.0, "", "dimensionless", "overstress ramp r: the initiation (flag, a running max) rises "
+                             "from 0 at T = Σ to 1 at T = (1 + r) Σ and scales the growth (0 = the hard flag)",
+                             nonnegative=True),
+    "damage.nonlocal_traction": Key(False, doc="initiation from the stress averaged over damage.length", kind=bool),
     "damage.region": Key("target", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str),
 }
 
