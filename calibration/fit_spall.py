@@ -29,19 +29,17 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
 
-jax.config.update("jax_enable_x64", True)
+from jaxsph import api
+from jaxsph.precision import require_float64
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import optax  # noqa: E402
-
-from jaxsph import api  # noqa: E402
-
-from .loss import arrival_time, default_window, trace_loss, trace_residuals  # noqa: E402
-from .model import PARAM_PATHS, CalibrationError, SpallModel  # noqa: E402
-from .traces import TraceError, load_trace  # noqa: E402
-from .uncertainty import laplace  # noqa: E402
+from .loss import arrival_time, default_window, trace_loss, trace_residuals
+from .model import PARAM_PATHS, CalibrationError, SpallModel
+from .traces import TraceError, load_trace
+from .uncertainty import laplace
 
 __all__ = ["Fit", "fit", "main", "BOUNDS", "UNITS"]
 
@@ -348,7 +346,8 @@ def initial_shift(t_model, y_model, t_meas, y_meas, frac=0.2):
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
             spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
             t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
-    """The whole command: load, fit, uncertainty, landscape, plots, fit.json."""
+    """The whole command: load, fit, uncertainty, landscape, plots, fit.json (enables JAX's float64)."""
+    require_float64("calibration.fit_spall.run_fit")
     t_start = time.perf_counter()
     tr = load_trace(trace_path, column=column)
     shift_given = "t_shift" in (init or {})
@@ -420,6 +419,8 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
 
 
 def main(argv=None):
+    """Command line entry; enables JAX's float64 (the model runs in float64), not at import."""
+    require_float64("python -m calibration")
     ap = argparse.ArgumentParser(prog="python -m calibration.fit_spall", description=__doc__.split("\n\n")[0])
     ap.add_argument("--trace", required=True, help="CSV time_us,stress_GPa | HDF5 | jaxsph gauges.csv/result.h5")
     ap.add_argument("--column", default=None, help="gauge column of a jaxsph gauges.csv / result.h5")

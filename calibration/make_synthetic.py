@@ -17,15 +17,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-import jax
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+from jaxsph import api
+from jaxsph.precision import require_float64
 
-import numpy as np  # noqa: E402
-
-from jaxsph import api  # noqa: E402
-
-from .traces import write_trace_csv  # noqa: E402
+from .traces import write_trace_csv
 
 DEFAULTS = dict(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010, spacing=0.025, dt_sample=0.002,
                 t_end=8.0)
@@ -68,6 +65,8 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
 
 
 def main(argv=None):
+    """Command line entry; enables JAX's float64 (the model runs in float64), not at import."""
+    require_float64("python -m calibration")
     ap = argparse.ArgumentParser(prog="python -m calibration.make_synthetic", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True)
     for k, v in DEFAULTS.items():

@@ -50,7 +50,8 @@ class SpallModel:
     ----------
     cfg : dict
         A Panov config (``jaxsph.config_for("panov", ...)``); ``damage.smooth``
-        is switched on here.
+        is switched on here.  A float64 ``cfg`` (the default ``run.dtype``)
+        enables JAX's float64 in the constructor (through ``api.build``).
     t_split : float
         Run time (µs) up to which the (parameter-independent) run is done once.
     t_end : float

@@ -19,6 +19,7 @@ import math
 import os
 
 from . import config as C
+from .precision import require_float64
 from .output.writer import RunWriter
 from .time.driver import Result, run
 from .problems import get as get_problem
@@ -67,8 +68,15 @@ def config_toml(cfg: dict) -> str:
 
 
 def build(cfg: dict):
-    """Build the simulation described by ``cfg``."""
+    """Build the simulation described by ``cfg``.
+
+    A float64 config (``run.dtype``, the default) enables JAX's float64
+    (``jax_enable_x64``, process-wide) here, or raises
+    :class:`~jaxsph.precision.PrecisionError` if it cannot; a float32 config
+    leaves the flag alone."""
     res = resolve_config(cfg)
+    if res["run.dtype"] == "float64":
+        require_float64(f"run.dtype = float64 ({cfg.get('problem', 'panov')})")
     sim = get_problem(cfg.get("problem", "panov")).build(res)
     sim.meta["problem"] = cfg.get("problem", "panov")
     sim.meta["resolved"] = res
@@ -81,11 +89,14 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
 
     An existing non-empty ``out`` is refused unless ``force``.  On a failed
     check the outputs so far are written and :class:`SimulationError` raised.
+    A float64 config enables JAX's float64 as :func:`build` does.
     """
     if out is not None and os.path.isdir(out) and os.listdir(out) and not force:
         raise C.ConfigError(f"output directory {out!r} exists and is not empty (use --force to overwrite)")
     sim = sim if sim is not None else build(cfg)
     res = sim.meta["resolved"]
+    if res["run.dtype"] == "float64":
+        require_float64("run.dtype = float64")
     writer = None
     if out is not None:
         n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"]))

@@ -7,6 +7,8 @@
 
 Errors in the input or a failed run check print one line (``error: ...``)
 and exit with status 2 (input) or 3 (run stopped; outputs so far are kept).
+``main`` enables JAX's float64 for the run (float64 is the default
+``run.dtype``; a float32 config runs in float32).
 """
 
 from __future__ import annotations
@@ -72,6 +74,7 @@ def main(argv=None):
     from .config import ConfigError
     from .time.driver import SimulationError
     from .problems import PROBLEMS
+    from .precision import PrecisionError
 
     try:
         if args.cmd == "problems":
@@ -84,7 +87,7 @@ def main(argv=None):
         cfg = _config(args.target, args.dim, args.set, args.damage)
         res = api.simulate(cfg, out=args.out, progress=not args.no_progress, force=args.force,
                            argv=["jaxsph"] + list(argv))
-    except (ConfigError, ValueError) as e:
+    except (ConfigError, ValueError, PrecisionError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except SimulationError as e:

@@ -1,9 +1,11 @@
-"""Test configuration: float64 on CPU, shared (session-cached) runs."""
+"""Test configuration: float64 on CPU (float32 tests ask for it in their config),
+strict dtype promotion (an implicit float32 <-> float64 mix is an error, as in
+equinox's suite), shared (session-cached) runs."""
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_numpy_dtype_promotion", "standard")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

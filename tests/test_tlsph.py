@@ -43,12 +43,34 @@ def test_patch_linear_field_exact_everywhere(dim, planes):
     np.testing.assert_allclose(np.asarray(grad), np.broadcast_to(A, grad.shape), atol=1e-13)
 
 
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_patch_linear_field_exact_float32(dim):
+    """The patch test in float32 (a float32 build, ``dtype=float32``): the
+    corrected gradient of u = A X is A to round-off of float32.  Tolerance
+    2e-5 |A|max, ~170 ε32 (ε32 = 1.19e-7): the gradient is a sum over up to
+    ~120 bonds (3-D, h = 1.3 Δx) of terms of size |A|, then multiplied by the
+    correction matrix's inverse (measured 4.6e-7, 7.3e-7, 1.3e-6 |A| in
+    1-, 2-, 3-D); float64 passes the same test at 1e-13 absolute."""
+    sim = _block(dim, dtype=jnp.float32)
+    g = sim.geom
+    assert g.X.dtype == jnp.float32 and g.grad0.dtype == jnp.float32
+    A = np.random.default_rng(0).normal(0, 0.01, (dim, dim)).astype(np.float32)
+    u = jnp.asarray(np.asarray(g.X) @ A.T, jnp.float32)
+    wb = g.mask.astype(u.dtype)
+    gt = tlsph.corrected_gradient(g, tlsph.correction_matrix(g, wb))
+    grad = tlsph.gradient_sum(extend_vector(u, g), u, gt, g, wb)
+    assert grad.dtype == jnp.float32
+    err = np.abs(np.asarray(grad, np.float64) - A.astype(np.float64)).max() / np.abs(A).max()
+    print(f"float32 patch test, {dim}-D: max error {err:.2e} |A|")
+    assert err < 2e-5
+
+
 def test_correction_numbers_1d():
     """SPEC §2: Σ V0_j g_ij (X_j - X_i) is 1.02 in a 1-D interior with
     h = 1.3 Δx and about 0.5 at a free surface (cubic spline)."""
     sim = _block(1)
     g = sim.geom
-    M = np.einsum("nk,nka,nkb->nab", np.asarray(g.V0[g.nbr] * g.mask), np.asarray(g.grad0), np.asarray(g.dX))[:, 0, 0]
+    M = np.einsum("nk,nka,nkb->nab", np.asarray(jnp.where(g.mask, g.V0[g.nbr], 0.0)), np.asarray(g.grad0), np.asarray(g.dX))[:, 0, 0]
     assert M[len(M) // 2] == pytest.approx(1.02, abs=0.005)
     assert M[0] == pytest.approx(0.5, abs=0.03)
 

@@ -111,7 +111,7 @@ def internal_force(P, L, geom, force_weight):
     V0i = geom.V0[: B.shape[0]]
     coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
     t = coef[..., None] * jnp.einsum("nab,nkb->nka", B, geom.grad0)  # [N, K, d]
-    t_partner = t[geom.partner_row, geom.partner_slot] * geom.nbr_sign * geom.mask[..., None]
+    t_partner = t[geom.partner_row, geom.partner_slot] * geom.nbr_sign * geom.mask[..., None].astype(t.dtype)
     return jnp.sum(t - t_partner, axis=1)
 
 

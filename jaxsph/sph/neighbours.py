@@ -79,7 +79,7 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
     earlier = jnp.tril(jnp.ones((m, m), bool), -1)
     dup = jnp.any((hn[:, :, None] == hn[:, None, :]) & earlier[None], axis=-1)
     start = jnp.searchsorted(hs, hn, side="left")  # [N, M]
-    k = jnp.arange(cell_capacity)
+    k = jnp.arange(cell_capacity, dtype=start.dtype)
     pos = start[..., None] + k  # [N, M, cap]
     posc = jnp.clip(pos, 0, ne - 1)
     in_bucket = (pos < ne) & (hs[posc] == hn[..., None]) & ~dup[..., None]
@@ -101,7 +101,7 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
     valid = jnp.zeros((n_real, capacity + 1), bool).at[rows, col].set(ok)[:, :capacity]
     idx = jnp.where(valid, idx, i[:, None])
     # bond slot joining (i, idx) or -1
-    eq = (idx[:, :, None] == nbr[:, None, :]) & mask[:, None, :]
+    eq = (idx[:, :, None] == nbr[:, None, :].astype(idx.dtype)) & mask[:, None, :]
     slot = jnp.where(jnp.any(eq, -1), jnp.argmax(eq, -1), -1)
     slot = jnp.where(valid, slot, -1)
     overflow = (jnp.max(count) > capacity) | bucket_over
