@@ -7,7 +7,7 @@ import jax.numpy as jnp
 
 from ..config import ConfigError, Key
 from ..sph.kernels import KERNELS
-from ..materials.library import LIBRARY, MATERIAL_KEYS, make_material
+from ..materials.library import EOS_CHOICES, LIBRARY, MATERIAL_KEYS, STRENGTH_CHOICES, make_material
 
 RUN_SCHEMA = {
     "run.dim": Key(1, doc="spatial dimension (2-D/3-D are extrusions with symmetry planes)", choices=(1, 2, 3), kind=int),
@@ -110,7 +110,7 @@ def material_schema(names):
         lib = LIBRARY[name]
         for k, (unit, dim, doc) in MATERIAL_KEYS.items():
             kind = str if dim is None else float
-            choices = {"eos": ("gruneisen", "linear"), "strength": ("elastic-plastic", "fluid")}.get(k)
+            choices = {"eos": EOS_CHOICES, "strength": STRENGTH_CHOICES}.get(k)
             out[f"materials.{name}.{k}"] = Key(lib[k], unit, dim, doc, choices=choices, kind=kind)
     return out
 
