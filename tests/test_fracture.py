@@ -279,7 +279,7 @@ def test_contact_rest_length_at_damage():
     contact at that distance (its rest length is the length at damage), and
     is pushed apart once it comes closer still; with the spacing as rest
     length it is pushed apart at once."""
-    from jaxsph import contact
+    from jaxsph.boundaries import contact
 
     cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"])
     dx = 0.01

@@ -296,7 +296,7 @@ class RunWriter:
             ax.plot(xs, np.bincount(lay, weights=pd[a:z]) / np.bincount(lay), lw=1.2, label=b["name"])
         body = sim.meta.get("spall_body")
         if body is not None:
-            from .fragments import first_break_plane
+            from ..damage.fragments import first_break_plane
             x, t = first_break_plane(sim, body)
             if x is not None:
                 ax.axvline(10 * x, color="k", ls="--", lw=0.8, label=f"first break {10 * x:.2f} mm at {t:.2f} µs")
@@ -310,7 +310,7 @@ class RunWriter:
         plt.close(fig)
         fr = getattr(self, "_fragments", None)
         if fr is not None and fr.n:
-            from .fragments import mott_curve
+            from ..damage.fragments import mott_curve
             m, nn = mott_curve(fr.mass)
             fig, ax = plt.subplots(figsize=(5, 3.6))
             ax.step(m, nn, where="post")
