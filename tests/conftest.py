@@ -41,3 +41,9 @@ def arrival(t, g, frac=0.5, level=None):
 @pytest.fixture(scope="session")
 def panov1d():
     return panov_run(1)
+
+
+@pytest.fixture(scope="session")
+def panov1d_f32():
+    """The default 1-D Panov run (no damage) in float32 (``run.dtype``)."""
+    return panov_run(1, run__dtype="float32")

@@ -13,6 +13,7 @@ from calibration import fit_spall
 from calibration.loss import trace_loss
 from calibration.model import CalibrationError, SpallModel
 from calibration.traces import write_trace_csv
+from conftest import panov_run
 from jaxsph import api
 
 COARSE = dict(sph__spacing="0.1 mm")
@@ -69,8 +70,8 @@ def test_smooth_model_tends_to_the_hard_model():
     1e-5).  It does not go to round-off: the hard model itself moves by
     0.2 % RMS for a 3e-7 relative change of the impact speed and by 2.2 % for
     a 1 % change of Σ — flags and breaks happen on whole steps."""
-    def trace(**kw):
-        r = api.simulate(api.config_for("panov", **kw))
+    def trace(**kw):  # the session cache: the hard run is test_fracture's spall1d
+        r = panov_run(1, damage__model="cochran-banner", **kw)
         return r.time, r.gauge_GPa("pmma_3")
 
     t, hard = trace()

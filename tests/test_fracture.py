@@ -111,7 +111,7 @@ def test_broken_bond_transmits_no_force_and_momentum_is_round_off():
 
 def test_fragments_known_graph():
     """A 6-particle chain with bonds 0-1, 1-2, 3-4 intact and 2-3, 4-5 broken:
-    components {0,1,2}, {3,4}, {5}; masses sum to the total; mass-weighted
+    components {0,1,2}, {3,4}, {5}; their masses (so also the total); mass-weighted
     velocities; the Mott curve counts fragments with mass ≥ m."""
     nbr = np.array([[1, 0], [0, 2], [1, 3], [2, 4], [3, 5], [4, 0]])
     mask = np.array([[1, 0], [1, 1], [1, 1], [1, 1], [1, 1], [1, 0]], bool)
@@ -125,7 +125,6 @@ def test_fragments_known_graph():
     np.testing.assert_allclose(fr.mass, [4.0, 3.0, 0.5])
     np.testing.assert_array_equal(fr.count, [2, 3, 1])
     np.testing.assert_allclose(fr.velocity[:, 0], [3.5, 1.0, 5.0])
-    assert fr.mass.sum() == pytest.approx(mass.sum(), rel=1e-15)
     assert len({fr.labels[0], fr.labels[1], fr.labels[2]}) == 1 and fr.labels[0] != fr.labels[3]
     m, n = mott_curve(fr.mass)
     np.testing.assert_array_equal(n, [1, 2, 3])
@@ -218,8 +217,14 @@ def test_panov_damage_conservation_and_monotone(spall1d):
     assert D.min() >= 0.0 and D.max() <= 1.0
     assert np.all(D[np.asarray(st.flag) == 0] == 0.0)
     assert np.max(np.abs(res.energy_balance)) < 0.02 * res.initial_energy
+    # fragments against the bodies, not against the labels they were made
+    # from: the total is ρ0 × thickness summed over flyer, target and window
+    # (g/cm² in 1-D; exact lattices, so round-off); the bodies share no bond,
+    # so there are at least 3, and the spalled target adds at least one more
     fr = fragments_of(res.sim)
-    assert fr.mass.sum() == pytest.approx(float(np.sum(g.mass)), rel=1e-12)
+    body_mass = (CU["rho0"] * 0.5 + CU["rho0"] * 1.0 + LIBRARY["pmma"]["rho0"] * 1.2)
+    assert fr.mass.sum() == pytest.approx(body_mass, rel=1e-12)
+    assert fr.n >= 4
 
 
 def test_damage_never_decreases_over_a_run():
@@ -302,7 +307,8 @@ def test_contact_rest_length_at_damage():
 
 def test_ring_fragments_conserve_mass_momentum_energy():
     """The expanding ring (2-D, 0.2 mm, to 10 µs): the fragments' masses sum
-    to the ring's mass; momentum is conserved to round-off; the energy balance
+    to the ring's mass ρ0 · 2πRt per unit length (within 1e-3: each lattice
+    layer rounds its 2πr/Δx particles to an integer, ≤ ½ of ~3000); momentum is conserved to round-off; the energy balance
     closes within 3 % (measured 1.2 %); it breaks into at least two pieces of
     10 or more particles and does not pulverise (fewer large pieces than the
     126 flaw bins; measured 12)."""
@@ -312,7 +318,8 @@ def test_ring_fragments_conserve_mass_momentum_energy():
     res = api.simulate(cfg)
     sim = res.sim
     fr = fragments_of(sim)
-    np.testing.assert_allclose(fr.mass.sum(), float(np.sum(np.asarray(sim.geom.mass))), rtol=1e-12)
+    R, t_w = 1.0, 0.1  # cm: the ring's default mean radius 10 mm and wall 1 mm
+    np.testing.assert_allclose(fr.mass.sum(), CU["rho0"] * 2 * np.pi * R * t_w, rtol=1e-3)
     p0 = np.abs(res.momentum[0]).max()
     scale = float(np.sum(np.asarray(sim.geom.mass))) * 200 * 1e-4  # M v0 (g cm/µs)
     assert np.abs(res.momentum - res.momentum[0]).max() < 1e-10 * scale + 1e-12 * p0

@@ -104,6 +104,35 @@ def test_panov_conservation(panov1d):
     assert bal.max() < 5e-3
 
 
+def test_panov_pmma3_impedance_matching_float32(panov1d_f32):
+    """The same impedance-matching check in float32 (``run.dtype =
+    float32``): plateau within 3 % and std < 1 % of it — the discretisation
+    tolerance of the float64 test; float32 round-off moves the plateau by
+    1e-6 relative (measured: −0.419 % from the estimate in both precisions)."""
+    r = panov1d_f32
+    assert r.sim.state.u.dtype == np.float32
+    t, g = r.time, r.gauge_GPa("pmma_3")
+    ta = arrival(t, g)
+    plateau = g[(t > ta + 0.3) & (t < ta + 0.6)].mean()
+    s_ref, _ = transmitted_stress(0.304, CU, PMMA, strength=True)
+    assert plateau == pytest.approx(s_ref, rel=0.03)
+    assert g[(t > ta + 0.3) & (t < ta + 0.6)].std() < 0.01 * plateau
+
+
+def test_panov_conservation_float32(panov1d_f32):
+    """Conservation in float32: momentum to float32 round-off, 1e-5 relative
+    (~80 ε32; the pair forces still cancel exactly in exact arithmetic, but
+    each particle's velocity update rounds at ε32 and the gauge sums ~540
+    float32 momenta; measured 6.6e-7 over 10 µs, float64: 1e-15); the energy
+    balance within the float64 test's 0.5 % (it measures the integrator's
+    contact-engagement error, 0.225 % in both precisions)."""
+    r = panov1d_f32
+    m = r.momentum[:, 0].astype(np.float64)
+    assert np.max(np.abs(m - m[0])) / abs(m[0]) < 1e-5
+    bal = np.abs(r.energy_balance) / r.initial_energy
+    assert bal.max() < 5e-3
+
+
 def test_contact_interface_is_as_clean_as_bulk():
     """The flyer/target contact adds no ringing: the same impact with flyer and
     target one bonded body (velocity jump inside it) gives the same plateau at

@@ -5,7 +5,8 @@ directory (``ipykernel.kernelspec.install(prefix=...)``, which writes this
 interpreter's ``sys.executable`` into ``kernel.json``) and put first on
 ``JUPYTER_PATH``, so the notebooks run in the test's own environment (the
 venv: ``sys.prefix`` must match) whatever kernelspecs the user or the system has installed.  An extra
-cell appended to each notebook checks that.
+cell appended to each notebook checks that.  ``JAXSPH_NOTEBOOK_TEST=1`` makes the
+notebooks pick coarse sizes (CI time, issue #10).
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ def kernel_env(tmp_path_factory):
     old = os.environ.get("JUPYTER_PATH")
     mp.setenv("JUPYTER_PATH", os.pathsep.join([str(prefix / "share" / "jupyter")] + ([old] if old else [])))
     mp.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    # the notebooks read this to pick coarse sizes (0.2 mm spacing, fewer fit
+    # iterations): the test checks that every cell runs, not the numbers
+    mp.setenv("JAXSPH_NOTEBOOK_TEST", "1")
     yield prefix
     mp.undo()
 

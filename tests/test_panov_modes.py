@@ -22,10 +22,10 @@ def _window_rms(ref, other, span=T_WINDOW):
     return float(np.sqrt(np.mean((go[w] - g[w]) ** 2)) / g.max())
 
 
-def test_float32_agrees_with_float64(panov1d):
+def test_float32_agrees_with_float64(panov1d, panov1d_f32):
     """float32 (u-based F keeps it accurate): pmma_3 within 0.5 % RMS of the
     float64 peak over the comparison window (measured 9.4e-5)."""
-    r32 = panov_run(1, run__dtype="float32")
+    r32 = panov1d_f32
     assert r32.sim.state.u.dtype == jnp.float32
     assert _window_rms(panov1d, r32) < 5e-3
 
