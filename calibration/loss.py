@@ -86,7 +86,7 @@ def _hermite(t_query, t_grid, y):
     ])
     x = jnp.clip((t_query - t0) / h, 0.0, n - 1.0)
     k = jnp.clip(jnp.floor(x), 0, n - 2).astype(jnp.int32)
-    s = x - k
+    s = x - k.astype(x.dtype)
     s2, s3 = s * s, s * s * s
     h00 = 2.0 * s3 - 3.0 * s2 + 1.0
     h10 = s3 - 2.0 * s2 + s

@@ -12,6 +12,7 @@ from jaxsph import api
 from jaxsph.time.step import advance
 
 T_WINDOW = 5.0  # µs after the pmma_3 arrival (issue #2)
+COARSE_MM = 0.1  # spacing (mm) of the 2-D/3-D damage checks and their 1-D reference
 
 
 def _window_rms(ref, other, span=T_WINDOW):
@@ -59,9 +60,12 @@ def test_2d_with_damage_matches_1d():
     the unconstrained 2-D extrusion with Cochran–Banner damage reproduces the
     1-D pmma_3 trace within 5 % RMS of the 1-D peak over [arrival,
     arrival + 6 µs] — pulse, pull-back, reload and the ringing after it
-    (measured 3.5 %; the thesis form: 7.9 %)."""
-    r1 = panov_run(1, damage__model="cochran-banner")
-    r2 = panov_run(2, damage__model="cochran-banner", run__t_end=9.2)
+    (measured 3.5 % at 0.05 mm; the thesis form: 7.9 %).  Run at 0.1 mm,
+    1-D and 2-D alike (CI time, 4× cheaper): the check compares dimensions
+    at one spacing, and the rate law is dimension-consistent at any spacing
+    (measured 1.83 % at 0.1 mm)."""
+    r1 = panov_run(1, damage__model="cochran-banner", sph__spacing=COARSE_MM)
+    r2 = panov_run(2, damage__model="cochran-banner", run__t_end=9.2, sph__spacing=COARSE_MM)
     rms = _window_rms(r1, r2, span=6.0)
     print(f"2-D vs 1-D with damage: {100 * rms:.2f} % RMS")
     assert float(r2.sim.carry.state.D.max()) == 1.0
@@ -74,9 +78,11 @@ def test_3d_with_damage_matches_1d():
     the default damage law: pmma_3 within 5 % RMS of the 1-D trace over
     [arrival, arrival + 6 µs].  This also covers issue #2's 3-D check: the
     first 2.4 µs of the window are the undamaged pulse.  (6 × 6 across:
-    2.9 %, 1704 s on this machine; 3 × 3 keeps CI short.)"""
-    r1 = panov_run(1, damage__model="cochran-banner")
-    r3 = panov_run(3, damage__model="cochran-banner", run__t_end=9.2, extrusion__n_transverse=3)
+    2.9 %, 1704 s on this machine; 3 × 3 keeps CI short: 3.0 % at 0.05 mm.)
+    At 0.1 mm for 1-D and 3-D alike, as the 2-D test (measured 1.79 %)."""
+    r1 = panov_run(1, damage__model="cochran-banner", sph__spacing=COARSE_MM)
+    r3 = panov_run(3, damage__model="cochran-banner", run__t_end=9.2, extrusion__n_transverse=3,
+                   sph__spacing=COARSE_MM)
     rms = _window_rms(r1, r3, span=6.0)
     print(f"3-D vs 1-D with damage: {100 * rms:.2f} % RMS")
     assert float(r3.sim.carry.state.D.max()) == 1.0
