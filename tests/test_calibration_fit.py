@@ -104,8 +104,12 @@ def twin(tmp_path_factory):
     d = tmp_path_factory.mktemp("twin")
     t, y, h = generate(spacing=0.05, t_end=7.0)
     write_trace_csv(d / "trace.csv", t, y, h)
-    out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
-                            init={"t_shift": 0.0}, log=lambda *a: None)
+    # optax's L-BFGS adds an int32 memory index to an int64 arange under x64
+    # (optax/_src/transform.py, _precondition_by_lbfgs), which the suite's
+    # strict promotion refuses: standard promotion for the fit only
+    with jax.numpy_dtype_promotion("standard"):
+        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
+                                init={"t_shift": 0.0}, log=lambda *a: None)
     return d, out
 
 
