@@ -95,7 +95,7 @@ def hourglass_error(sim, state):
     pred = jnp.einsum("nab,nkb->nka", state.F, g.dX)
     act = x[g.nbr] - x[:, None, :]
     err = jnp.linalg.norm(pred - act, axis=-1)
-    return float(jnp.sum(jnp.where(g.mask, err, 0.0)) / jnp.sum(g.mask) / 0.01)
+    return float(jnp.sum(jnp.where(g.mask, err, 0.0))) / float(jnp.sum(g.mask)) / 0.01
 
 
 def test_hourglass_control_damps_zero_energy_mode():
