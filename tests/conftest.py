@@ -1,9 +1,11 @@
-"""Test configuration: float64 on CPU, shared (session-cached) runs."""
+"""Test configuration: float64 on CPU (float32 tests ask for it in their config),
+strict dtype promotion (an implicit float32 <-> float64 mix is an error, as in
+equinox's suite), shared (session-cached) runs."""
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_numpy_dtype_promotion", "standard")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -39,3 +41,9 @@ def arrival(t, g, frac=0.5, level=None):
 @pytest.fixture(scope="session")
 def panov1d():
     return panov_run(1)
+
+
+@pytest.fixture(scope="session")
+def panov1d_f32():
+    """The default 1-D Panov run (no damage) in float32 (``run.dtype``)."""
+    return panov_run(1, run__dtype="float32")

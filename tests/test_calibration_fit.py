@@ -13,6 +13,7 @@ from calibration import fit_spall
 from calibration.loss import trace_loss
 from calibration.model import CalibrationError, SpallModel
 from calibration.traces import write_trace_csv
+from conftest import panov_run
 from jaxsph import api
 
 COARSE = dict(sph__spacing="0.1 mm")
@@ -69,8 +70,8 @@ def test_smooth_model_tends_to_the_hard_model():
     1e-5).  It does not go to round-off: the hard model itself moves by
     0.2 % RMS for a 3e-7 relative change of the impact speed and by 2.2 % for
     a 1 % change of Σ — flags and breaks happen on whole steps."""
-    def trace(**kw):
-        r = api.simulate(api.config_for("panov", **kw))
+    def trace(**kw):  # the session cache: the hard run is test_fracture's spall1d
+        r = panov_run(1, damage__model="cochran-banner", **kw)
         return r.time, r.gauge_GPa("pmma_3")
 
     t, hard = trace()
@@ -103,8 +104,12 @@ def twin(tmp_path_factory):
     d = tmp_path_factory.mktemp("twin")
     t, y, h = generate(spacing=0.05, t_end=7.0)
     write_trace_csv(d / "trace.csv", t, y, h)
-    out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
-                            init={"t_shift": 0.0}, log=lambda *a: None)
+    # optax's L-BFGS adds an int32 memory index to an int64 arange under x64
+    # (optax/_src/transform.py, _precondition_by_lbfgs), which the suite's
+    # strict promotion refuses: standard promotion for the fit only
+    with jax.numpy_dtype_promotion("standard"):
+        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
+                                init={"t_shift": 0.0}, log=lambda *a: None)
     return d, out
 
 

@@ -7,7 +7,8 @@ Values are in the config's documented units (SI-friendly: g/cc, m/s, GPa);
 each class declares its own config keys (``PARAMS``), so the material keys
 are the union of what the registered models need.
 
-Sources: OFHC copper and PMMA — thesis Tables 8.1-1/8.1-2 (SPEC §8).
+Sources: OFHC copper and PMMA — thesis Tables 8.1-1/8.1-2 (SPEC §8);
+Composition B and TNT JWL sets — thesis §6.2 (SPEC §8, Mock–Holt table).
 """
 
 from __future__ import annotations
@@ -15,14 +16,14 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .. import units as U
-from .eos import LinearPolynomial, MieGruneisen
+from .eos import JWL, IdealGas, LinearPolynomial, MieGruneisen
 from .material import Material
 from .strength import ElasticPlastic, Fluid
 
 __all__ = ["LIBRARY", "MATERIAL_KEYS", "EOS_MODELS", "STRENGTH_MODELS", "make_material", "material_keys"]
 
 # config name -> model class (add a model here)
-EOS_MODELS = {"gruneisen": MieGruneisen, "linear": LinearPolynomial}
+EOS_MODELS = {"gruneisen": MieGruneisen, "linear": LinearPolynomial, "jwl": JWL, "ideal-gas": IdealGas}
 STRENGTH_MODELS = {"elastic-plastic": ElasticPlastic, "fluid": Fluid}
 
 
@@ -30,8 +31,8 @@ def material_keys():
     """``{key: (unit, dimension, doc)}`` of a material table: the model
     choices, the density, and every registered model's ``PARAMS``."""
     keys = {
-        "eos": ("", None, "equation of state: " + " or ".join(f'"{k}"' for k in EOS_MODELS)),
-        "strength": ("", None, "strength model: " + " or ".join(f'"{k}"' for k in STRENGTH_MODELS)),
+        "eos": ("", None, "equation of state: " + ", ".join(f'"{k}"' for k in EOS_MODELS)),
+        "strength": ("", None, "strength model: " + ", ".join(f'"{k}"' for k in STRENGTH_MODELS)),
         "rho0": ("g/cm^3", "density", "reference density"),
     }
     for cls in (*STRENGTH_MODELS.values(), *EOS_MODELS.values()):
@@ -44,6 +45,11 @@ def material_keys():
 
 MATERIAL_KEYS = material_keys()
 
+# keys a model does not use default to these (copper and PMMA use none of the EOS ones)
+_DEFAULTS = {"G": 0.0, "sigma0": 0.0, "Ep": 0.0, "C": 0.0, "S1": 0.0, "S2": 0.0, "S3": 0.0, "gamma0": 0.0, "a": 0.0,
+             "K": 0.0, "jwl_A": 0.0, "jwl_B": 0.0, "jwl_R1": 0.0, "jwl_R2": 0.0, "jwl_omega": 0.0, "gas_gamma": 1.4,
+             "E0": 0.0}
+
 LIBRARY = {
     "ofhc_copper": {
         "eos": "gruneisen", "strength": "elastic-plastic",
@@ -55,12 +61,24 @@ LIBRARY = {
         "rho0": 1.180, "G": 2.32, "sigma0": 350.0, "Ep": 300.0,
         "C": 2180.0, "S1": 2.088, "S2": -1.124, "S3": 0.0, "gamma0": 0.85, "a": 0.0, "K": 0.0,
     },
+    # JWL products, SPEC §8 (thesis §6.2): A, B, E0 in GPa (5.242 Mbar = 524.2 GPa)
+    "comp_b": {
+        "eos": "jwl", "strength": "fluid", "rho0": 1.717,
+        "jwl_A": 524.2, "jwl_B": 7.678, "jwl_R1": 4.20, "jwl_R2": 1.10, "jwl_omega": 0.34, "E0": 8.5,
+    },
+    "tnt": {
+        "eos": "jwl", "strength": "fluid", "rho0": 1.630,
+        "jwl_A": 371.2, "jwl_B": 3.231, "jwl_R1": 4.15, "jwl_R2": 0.95, "jwl_omega": 0.30, "E0": 7.0,
+    },
 }
+for _m in LIBRARY.values():  # every entry carries every key (the config schema lists them all)
+    for _k, _v in _DEFAULTS.items():
+        _m.setdefault(_k, _v)
 
 
 def _q(cfg, key, name):
     unit, dim, _ = material_keys()[key]
-    val = cfg.get(key, 0.0)
+    val = cfg.get(key, _DEFAULTS.get(key, 0.0))
     if isinstance(val, str):
         return U.parse_quantity(val, dim, key=f"materials.{name}.{key}")
     return U.parse_quantity(f"{val} {unit}".strip(), dim, key=f"materials.{name}.{key}")

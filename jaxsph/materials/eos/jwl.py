@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 
@@ -17,6 +19,16 @@ class JWL(AbstractEOS):
     ``p = A(1 - ω/(R1 V)) e^{-R1 V} + B(1 - ω/(R2 V)) e^{-R2 V} + ω E / V``.
     """
 
+    PARAMS: ClassVar[dict] = {
+        "jwl_A": ("GPa", "stress", "JWL A"),
+        "jwl_B": ("GPa", "stress", "JWL B"),
+        "jwl_R1": ("", "dimensionless", "JWL R1"),
+        "jwl_R2": ("", "dimensionless", "JWL R2"),
+        "jwl_omega": ("", "dimensionless", "JWL ω (also the Grüneisen-like coefficient of E/V)"),
+        "E0": ("GPa", "stress", 'reference internal energy per reference volume of "jwl" / "ideal-gas" (sets the '
+               'reference sound speed, hence Δt; bodies still start at E = 0)'),
+    }
+
     A: jax.Array
     B: jax.Array
     R1: jax.Array
@@ -30,6 +42,13 @@ class JWL(AbstractEOS):
             1.0 - self.omega / (self.R2 * V)
         ) * jnp.exp(-self.R2 * V)
         return a, self.omega / V
+
+    @classmethod
+    def from_config(cls, q, rho0, name):
+        for k in ("jwl_A", "jwl_B", "jwl_R1", "jwl_R2", "jwl_omega", "E0"):
+            if not float(q(k)) > 0:
+                raise ValueError(f"materials.{name}.{k}: the JWL constants must be positive")
+        return cls(A=q("jwl_A"), B=q("jwl_B"), R1=q("jwl_R1"), R2=q("jwl_R2"), omega=q("jwl_omega"), E0=q("E0"))
 
     def reference_bulk_modulus(self):
         one = jnp.ones_like(self.A)
