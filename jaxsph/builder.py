@@ -22,6 +22,7 @@ import numpy as np
 from .boundaries.contact import Contact
 from .damage.area import normalised_area
 from .damage.base import AbstractDamage, NoDamage
+from .precision import require_float64
 from .solvers import tlsph as _tl
 from .sph import bonds as _bonds
 from .sph import ghosts as _ghosts
@@ -126,8 +127,11 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     (``scatter_seed``) per-bond multiplier of the spall strength (flaws;
     clipped to [0.5, 1.5]; the same on both copies of a bond).  ``dt``:
     override the CFL time step (µs).  ``output_dt``: if given, the CFL step is
-    shortened (never lengthened) so that it divides it exactly.
+    shortened (never lengthened) so that it divides it exactly.  A float64
+    ``dtype`` enables JAX's float64 (:func:`jaxsph.precision.require_float64`).
     """
+    if jnp.dtype(dtype) == jnp.float64:  # never build a float64 simulation silently in float32
+        require_float64("builder.assemble(dtype=float64)")
     contact = Contact(stiffness=1.0, q1=1.5, q2=0.06) if contact is None else contact
     damage.check(dim)
     kern = make_kernel(numerics.kernel, dim)

@@ -4,8 +4,9 @@
 user's own JAX code in the same process keeps the precision it asked for.
 jaxsph enables float64 only where it runs a float64 configuration
 (``run.dtype = "float64"``, the default): :func:`jaxsph.api.build` /
-:func:`jaxsph.api.simulate`, the ``jaxsph`` command line and the calibration
-scripts call :func:`require_float64`.  A float32 configuration leaves the
+:func:`jaxsph.api.simulate`, :func:`jaxsph.builder.assemble` with
+``dtype=float64``, the ``jaxsph`` command line and the calibration scripts
+call :func:`require_float64`.  A float32 configuration leaves the
 flag as it is.
 """
 
