@@ -54,13 +54,6 @@ SOFTENINGS = {"connectivity": lambda r, f: dmg.Connectivity(), "stress": lambda 
 # damage.volume (an option of the cochran-banner law)
 VOLUMES = ("bond", "particles")
 
-DAMAGE_DEFAULTS = {"damage.model": "cochran-banner", "damage.spall_strength": 0.012, "damage.d_crit": 0.007,
-                   "damage.steps_to_failure": 20.0, "damage.initiation": "normal", "damage.area": "normalised",
-                   "damage.constant_area": 1.0, "damage.break": "none", "damage.theta": 180.0,
-                   "damage.volume": "bond", "damage.growth": "flag", "damage.softening": "connectivity",
-                   "damage.smooth": False, "damage.width": 0.02, "damage.length": 0.05, "damage.overstress": 0.0,
-                   "damage.nonlocal_traction": False}
-
 
 def make_damage(res, f) -> dmg.AbstractDamage:
     """The fracture model of a resolved config (``damage.*`` keys)."""
@@ -86,13 +79,19 @@ def damage_from(model="cochran-banner", dtype=None, **keys) -> dmg.AbstractDamag
     and values in **internal units** (Mbar, cm)."""
     import jax.numpy as jnp
 
+    from .config import resolve
+    from .problems.common import DAMAGE_SCHEMA
+
     dtype = dtype or jnp.float64
-    res = dict(DAMAGE_DEFAULTS)
+    if jnp.dtype(dtype) == jnp.float64:  # constants rounded to float32 here would stay rounded
+        from .precision import require_float64
+        require_float64("registry.damage_from(dtype=float64)")
+    res = resolve({}, DAMAGE_SCHEMA)  # the config's defaults, in internal units
     res["damage.model"] = model
     for k, v in keys.items():
         key = "damage." + k
         if key not in res:
-            raise KeyError(f"unknown damage key {k!r}; known: {', '.join(x[7:] for x in DAMAGE_DEFAULTS)}")
+            raise KeyError(f"unknown damage key {k!r}; known: {', '.join(x[7:] for x in res)}")
         res[key] = v
     return make_damage(res, lambda a: jnp.asarray(a, dtype))
 

@@ -80,11 +80,17 @@ def test_hugoniot_elastic_limit():
     assert g[knee] < 0.5 * g.max()  # a real two-wave structure, not the plateau
 
 
-def test_panov_pmma3_impedance_matching(panov1d):
+@pytest.mark.parametrize("run,dtype", [("panov1d", np.float64), ("panov1d_f32", np.float32)])
+def test_panov_pmma3_impedance_matching(run, dtype, request):
     """Panov 1-D: the pmma_3 plateau equals the impedance-matching estimate of
     the stress transmitted into PMMA (Cu release ≈ reflected Hugoniot, PMMA
-    Hugoniot with its strength) within 3 %."""
-    t, g = panov1d.time, panov1d.gauge_GPa("pmma_3")
+    Hugoniot with its strength) within 3 %, in float64 and in float32
+    (``run.dtype = float32``: the same discretisation tolerance; float32
+    round-off moves the plateau by 1e-6 relative — measured −0.419 % from the
+    estimate in both precisions)."""
+    r = request.getfixturevalue(run)
+    assert r.sim.state.u.dtype == dtype
+    t, g = r.time, r.gauge_GPa("pmma_3")
     ta = arrival(t, g)
     plateau = g[(t > ta + 0.3) & (t < ta + 0.6)].mean()
     s_ref, _ = transmitted_stress(0.304, CU, PMMA, strength=True)
@@ -102,21 +108,6 @@ def test_panov_conservation(panov1d):
     assert np.max(np.abs(m - m[0])) / abs(m[0]) < 1e-12
     bal = np.abs(panov1d.energy_balance) / panov1d.initial_energy
     assert bal.max() < 5e-3
-
-
-def test_panov_pmma3_impedance_matching_float32(panov1d_f32):
-    """The same impedance-matching check in float32 (``run.dtype =
-    float32``): plateau within 3 % and std < 1 % of it — the discretisation
-    tolerance of the float64 test; float32 round-off moves the plateau by
-    1e-6 relative (measured: −0.419 % from the estimate in both precisions)."""
-    r = panov1d_f32
-    assert r.sim.state.u.dtype == np.float32
-    t, g = r.time, r.gauge_GPa("pmma_3")
-    ta = arrival(t, g)
-    plateau = g[(t > ta + 0.3) & (t < ta + 0.6)].mean()
-    s_ref, _ = transmitted_stress(0.304, CU, PMMA, strength=True)
-    assert plateau == pytest.approx(s_ref, rel=0.03)
-    assert g[(t > ta + 0.3) & (t < ta + 0.6)].std() < 0.01 * plateau
 
 
 def test_panov_conservation_float32(panov1d_f32):
