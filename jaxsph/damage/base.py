@@ -38,10 +38,11 @@ def particle_damage(D, mask):
     return jnp.sum(broken(D, mask), axis=1) / nb
 
 
-def lost_particles(D, mask):
-    """``[N]`` bool: particles that have lost every bond.  They keep their
-    last ``F`` and carry no strength or tension (SPEC §2)."""
-    return jnp.sum(mask & ~broken(D, mask), axis=1) == 0
+def lost_particles(broken_bonds, mask):
+    """``[N]`` bool: particles that have lost every bond (``broken_bonds [N, K]``
+    from :func:`broken`).  They keep their last ``F`` and carry no strength
+    or tension (SPEC §2)."""
+    return jnp.sum(mask & ~broken_bonds, axis=1) == 0
 
 
 class BondWeights(NamedTuple):
@@ -97,8 +98,7 @@ class NoDamage(AbstractDamage):
 
     def bond_weights(self, state, geom, static) -> BondWeights:
         br = broken(state.D, geom.mask)
-        lost = jnp.sum(geom.mask & ~br, axis=1) == 0
-        return BondWeights(geom.mask.astype(state.u.dtype), geom.L0, geom.gt0, br, lost)
+        return BondWeights(geom.mask.astype(state.u.dtype), geom.L0, geom.gt0, br, lost_particles(br, geom.mask))
 
     def force_weight(self, bw, D):
         return bw.wb

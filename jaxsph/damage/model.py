@@ -35,7 +35,7 @@ import jax.numpy as jnp
 
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
 from .area import AbstractArea, NormalisedArea
-from .base import AbstractDamage, BondWeights, broken
+from .base import AbstractDamage, BondWeights, broken, lost_particles
 from .breaks import AbstractBreakCriterion, NoBreak
 from .growth import AbstractGrowthLaw, BondFields
 from .initiation import AbstractGate, AbstractTraction, FlagGate, NormalTraction
@@ -83,7 +83,7 @@ class BondDamage(AbstractDamage):
         # the weight floor alone such a particle keeps an F measured against
         # neighbours that have flown away (measured: a CFL stop at 7.6 µs at
         # width 1e-5)
-        lost = jnp.sum(geom.mask & ~br, axis=1) == 0
+        lost = lost_particles(br, geom.mask)
         # (1 - D) in every sum keeps the corrected gradient exact for linear
         # fields and tends continuously to "the bond leaves every sum" (tlsph)
         wb = geom.mask.astype(dtype) * (1.0 - state.D)
