@@ -81,3 +81,49 @@ def test_detonation_1d_float32():
     s = _run("1 mm", "float32")
     assert abs(s["front_speed_error"]) < 0.02
     assert s["peak_pressure_over_P_cj"] == pytest.approx(0.9, abs=0.1)
+
+
+def test_spherical_cj_wave_reference():
+    """The reference of the TNT cube (``tnt_cube.spherical_taylor_wave``,
+    Taylor 1950 on the JWL isentrope of ``materials/data/tnt.toml``): it
+    starts at P_CJ at ξ = D (the published constants give P_CJ to 2e-4), it
+    falls monotonically, and as the geometry factor → 0 its stagnant state
+    is the planar Taylor wave's (``detonation_1d.taylor_wave``) to 1e-3.
+    Spherical: the core at 0.471 D with 0.201 P_CJ; 0.82 P_CJ at 0.99 D."""
+    from jaxsph.materials import LIBRARY, make_material
+    from jaxsph.problems import tnt_cube
+
+    m = make_material("tnt", LIBRARY["tnt"])
+    D, P, rho0 = float(m.eos.D_cj), float(m.eos.P_cj), float(m.rho0)
+    assert (D, P) == pytest.approx((0.693, 0.21))  # 6930 m/s, 21 GPa
+    xi, p = tnt_cube.spherical_taylor_wave(m.eos, rho0, D, P)
+    assert p[-1] == pytest.approx(P, rel=2e-4) and xi[-1] == pytest.approx(D, rel=1e-12)
+    assert np.all(np.diff(p) >= 0)
+    assert xi[0] / D == pytest.approx(0.471, abs=2e-3) and p[0] / P == pytest.approx(0.201, abs=2e-3)
+    assert np.interp(0.99 * D, xi, p) / P == pytest.approx(0.82, abs=0.01)
+    xi0, p0 = tnt_cube.spherical_taylor_wave(m.eos, rho0, D, P, geom=1e-4)
+    planar = detonation_1d.taylor_wave(m.eos, rho0, D, P)
+    assert p0[0] == pytest.approx(planar[1][-1], rel=1e-3)
+
+
+def test_tnt_cube_octant_1cm():
+    """The thesis' TNT cube (§4.7.3: 22 cm, 1 cm particles, lit at the
+    centre; TNT JWL set, D 6930 m/s, P_CJ 21 GPa), octant, 12 µs.  Lighting
+    times = distance/D to round-off; front speed within 2 % of D (measured
+    +0.6 %).  The pressure does NOT reach P_CJ, and a diverging detonation
+    cannot at this resolution: P_CJ exists only at the front, the spherical
+    CJ wave drops with an infinite slope behind it (0.49 P_CJ one spacing
+    behind the front at D t = 8.4 spacings).  The peak is checked against
+    that bound — within [0.85, 1.0] of it (measured 0.447 P_CJ, 0.91 of
+    it) — and the profile between 0.5 and 0.8 D t against the wave: mean
+    error below 0.12 P_CJ (measured +0.10; +0.06 at 0.5 cm; README)."""
+    from jaxsph.problems import tnt_cube
+
+    raw = C.defaults(tnt_cube.SCHEMA)
+    res = C.resolve(raw, tnt_cube.SCHEMA)
+    s = tnt_cube.simulate(tnt_cube.build(res), res)[1]
+    assert s["lighting_time_max_rel_error"] < 1e-14
+    assert s["front_speed_cm_per_us"] == pytest.approx(s["D_cm_per_us"], rel=0.02)
+    ref = s["reference_pressure_one_spacing_behind_front_over_P_cj"]
+    assert 0.85 * ref < s["peak_pressure_over_P_cj"] < ref
+    assert abs(s["profile_mean_error_over_P_cj"]) < 0.12
