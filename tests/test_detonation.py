@@ -114,7 +114,7 @@ def test_tnt_cube_octant_1cm():
     cannot at this resolution: P_CJ exists only at the front, the spherical
     CJ wave drops with an infinite slope behind it (0.49 P_CJ one spacing
     behind the front at D t = 8.4 spacings).  The peak is checked against
-    that bound — within [0.85, 1.0] of it (measured 0.447 P_CJ, 0.91 of
+    that bound — within [0.85, 1.0] of it (measured 0.447 P_CJ, 0.93 of
     it) — and the profile between 0.5 and 0.8 D t against the wave: mean
     error below 0.12 P_CJ (measured +0.10; +0.06 at 0.5 cm; README)."""
     from jaxsph.problems import tnt_cube
