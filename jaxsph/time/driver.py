@@ -120,7 +120,7 @@ class _Stop:
 
 def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int = 2000,
         writer=None, progress: bool = False, allow_growth: bool = True, log=None, start=None,
-        checkpoint=None, checkpoint_every: float = 0.0, handle_signals: bool = False) -> Result:
+        checkpoint=None, checkpoint_every: float = 0.0, handle_signals: bool = False, advance_fn=None) -> Result:
     """Run ``sim`` to ``t_end`` (µs), recording every ``output_dt`` (µs).
 
     ``writer`` (optional) gets ``writer.append(t, gauges, energy, momentum,
@@ -136,8 +136,11 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     during the run), at the end and on an interrupt.  With
     ``handle_signals``, SIGINT/SIGTERM stop the run at the end of the current
     chunk: the writer is closed (``status = "interrupted"``), the checkpoint
-    written, and :class:`Interrupted` raised.
+    written, and :class:`Interrupted` raised.  ``advance_fn`` (default
+    :func:`jaxsph.time.scan.advance`) runs one chunk: the sharded run passes
+    :func:`jaxsph.parallel.advance_for` here.
     """
+    advance_fn = advance if advance_fn is None else advance_fn
     dt = sim.dt
     n_inner, n_out, per_chunk = _chunk_plan(dt, t_end, output_dt, chunk_steps)
     if log is None and progress:
@@ -162,7 +165,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
             if update:  # short chunks: the reference update is checked between chunks
                 m = min(m, update_every)
             tc = time.perf_counter()
-            new, rec = advance(carry, sim.params, sim.geom, sim.static, m, n_inner)
+            new, rec = advance_fn(carry, sim.params, sim.geom, sim.static, m, n_inner)
             rec = jax.tree_util.tree_map(np.asarray, rec)
             jit_s = time.perf_counter() - tc if jit_s is None else jit_s
             if bool(new.clist.overflow):

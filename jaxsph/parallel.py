@@ -1,0 +1,436 @@
+"""Particle arrays sharded across devices (``jax.sharding``, GSPMD).
+
+A run on ``k`` devices (:func:`shard`, :func:`run`; ``api.simulate(...,
+devices=k)``, CLI ``--devices k``):
+
+1. **Static partition of the reference configuration.**  The particles are
+   reordered once, at set-up, by a stable sort along the longest axis of the
+   reference configuration *within each body* (bodies stay contiguous
+   slices, which the constitutive update needs), so that shard ``r`` owns the
+   contiguous rows ``[r N/k, (r+1) N/k)``: a slab of the body.  (For the
+   Panov lattices, ordered x-slowest, this permutation is the identity.)  The
+   permutation is kept; :func:`unshard` maps every output back.
+2. **Padding.**  A sharded axis must divide by ``k``: ``N`` is padded with
+   inert particles appended to the last body: no bonds (``mask = False``, so
+   they are "lost" from the start: no force, no stress), their velocity
+   prescribed to zero (``bc_mask``), far outside the configuration
+   (so neither contact nor walls reach them), ``E = 0``.  They add nothing
+   to any force, gauge, energy or momentum; :func:`unshard` removes them.
+3. **Placement.**  Every ``[N, ...]`` array of the state and the geometry is
+   placed with ``NamedSharding(Mesh(devices, ('p',)), PartitionSpec('p'))``;
+   the ghosts (``[N + G]`` extended arrays), walls, gauges and ``Params`` are
+   replicated.  The existing jitted step (:func:`jaxsph.time.step.step`) is
+   compiled for these shardings (:func:`advance`, which keeps the carry
+   sharded at every step with ``with_sharding_constraint``); the SPMD
+   partitioner inserts the collectives for the bond gathers ``x[nbr]`` that
+   cross a shard boundary (the halo) and for the global sums (energies,
+   momentum, the CFL minimum).
+4. **Contact list.**  The list rows (``idx, valid, slot [N, C]``) are
+   sharded with their particles (each shard holds the candidate partners of
+   its own particles; ``contact="rows"``, the default) or replicated
+   (``contact="replicated"``).  The list is *built* from the gathered
+   positions (a hashed cell search over all particles).
+
+Results equal the unsharded run to round-off: the per-particle sums run over
+the same bond slots in the same order; only global reductions (energies,
+momentum, gauges' sums) and the contact partner order may differ in the last
+bit (``tests/test_parallel.py``).
+
+**Beyond one machine**: call ``jax.distributed.initialize()`` in every
+process before anything else; ``jax.devices()`` is then the global device
+list, and :func:`shard` with ``devices=jax.devices()`` builds the same mesh
+over all hosts (not testable here: one machine).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+__all__ = ["Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices"]
+
+# Geometry fields indexed by real particle (leading axis N)
+_ROW_FIELDS = ("X", "mass", "nbr", "mask", "partner_row", "partner_slot", "nbr_sign", "dX", "grad0", "w0", "area0",
+               "area_norm", "damage_region", "strength_scale", "L0", "gt0", "bc_mask", "bc_value", "F0", "u_ref", "V00")
+# Geometry fields indexed by extended particle (leading axis N + G)
+_EXT_FIELDS = ("spacing", "V0", "K_c", "rho_c", "c_c", "body_e")
+
+
+@dataclasses.dataclass(frozen=True)
+class Partition:
+    """How a sharded simulation maps to the original one: ``perm[i]`` is the
+    original index of sharded row ``i`` (``i < n``), ``n`` real particles,
+    ``n_pad`` inert ones after them, ``n_devices`` shards of ``rows`` rows."""
+
+    perm: np.ndarray
+    n: int
+    n_pad: int
+    n_ghost: int
+    n_devices: int
+    contact: str = "rows"
+
+    @property
+    def rows(self) -> int:
+        return (self.n + self.n_pad) // self.n_devices
+
+    @property
+    def inverse(self) -> np.ndarray:
+        inv = np.empty(self.n, int)
+        inv[self.perm] = np.arange(self.n)
+        return inv
+
+
+def set_host_devices(k: int) -> None:
+    """Ask for ``k`` CPU devices (``jax_num_cpu_devices``); only effective
+    before JAX's backend starts (the CLI calls it first).  Accelerators are
+    not affected: their device count is the hardware's."""
+    try:
+        jax.config.update("jax_num_cpu_devices", int(k))
+    except Exception:  # backend already initialised: the count is what it is
+        pass
+
+
+def _devices(devices):
+    if devices is None:
+        return jax.devices()
+    if isinstance(devices, int):
+        avail = jax.devices()
+        if devices > len(avail):
+            from .config import ConfigError
+
+            raise ConfigError(f"devices = {devices}, but JAX sees {len(avail)} device(s) ({avail[0].platform}); on CPU "
+                              f"start with XLA_FLAGS=--xla_force_host_platform_device_count={devices} "
+                              f"(the CLI's --devices does this)")
+        return avail[:devices]
+    return list(devices)
+
+
+def mesh_of(devices) -> Mesh:
+    """The 1-D mesh ``('p',)`` over ``devices`` (an int, a list, or None: all)."""
+    return Mesh(np.array(_devices(devices)), ("p",))
+
+
+def partition_order(sim) -> np.ndarray:
+    """The static partition: a stable sort of the real particles along the
+    longest axis of the reference configuration, within each body (bodies
+    stay contiguous).  ``order[i]`` = original index of new row ``i``."""
+    X = np.asarray(sim.geom.X)
+    axis = int(np.argmax(np.ptp(X, axis=0))) if X.size else 0
+    parts = [a + np.argsort(X[a:b, axis], kind="stable") for a, b, _ in sim.static.body_slices]
+    return np.concatenate(parts) if parts else np.zeros(0, int)
+
+
+def _pad_positions(X, spacing, n_pad, walls, r_search):
+    """Positions for the inert particles: a row far outside the
+    configuration, a search radius ×10 apart, clear of every wall."""
+    lo, hi = X.min(0), X.max(0)
+    span = float(np.max(hi - lo)) + 10 * r_search
+    d = X.shape[1]
+    for axis in range(d):
+        for sgn in (1.0, -1.0):
+            base = (hi if sgn > 0 else lo).copy()
+            base[axis] += sgn * span
+            P = np.tile(base, (n_pad, 1))
+            P[:, axis] += sgn * 10 * r_search * np.arange(n_pad)
+            wp, wn = walls
+            if wp.shape[0] == 0 or np.all(np.einsum("nwa,wa->nw", P[:, None] - wp[None], wn) > spacing):
+                return P
+    raise ValueError("no place clear of every wall for the padding particles; choose N divisible by the device count")
+
+
+def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple: int | None = None):
+    """``sim`` reordered (:func:`partition_order`, or ``order``), padded to a
+    multiple of the device count and placed on the mesh (module docstring).
+    The result is an ordinary :class:`~jaxsph.builder.Simulation` (run it with
+    :func:`run`/:func:`advance`); ``sim.meta["partition"]`` is its
+    :class:`Partition`.  ``pad_multiple`` pads N to a multiple of it
+    instead of the device count (a multiple of the device count; testing)."""
+    from .time.step import initial_contact_list
+
+    if sim.geom.F0 is not None or float(sim.meta.get("reference_update", 0.0) or 0.0) > 0:
+        raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
+    if contact not in ("rows", "replicated"):
+        raise ValueError(f"contact = {contact!r}: 'rows' or 'replicated'")
+    mesh = mesh_of(devices)
+    k = mesh.devices.size
+    n, G = sim.static.n, sim.static.n_ghost
+    perm = partition_order(sim) if order is None else np.asarray(order, int)
+    if sorted(perm.tolist()) != list(range(n)):
+        raise ValueError("order is not a permutation of the particles")
+    for a, b, _ in sim.static.body_slices:
+        if perm[a:b].min(initial=a) < a or perm[a:b].max(initial=a) >= b:
+            raise ValueError("order must keep every body's particles in its own slice")
+    m = k if pad_multiple is None else int(pad_multiple)
+    if m % k:
+        raise ValueError(f"pad_multiple = {m} is not a multiple of the device count {k}")
+    n_pad = (-n) % m
+    npad = n + n_pad
+    inv = np.empty(n, int)
+    inv[perm] = np.arange(n)
+    # extended index map: real i -> inv[i]; ghost n + g -> npad + g
+    ext_map = np.concatenate([inv, npad + np.arange(G)])
+    g = sim.geom
+    K = g.nbr.shape[1]
+    from .time.step import contact_search_radius
+
+    r_search = float(contact_search_radius(g, sim.static)[0])
+    last = perm[-1] if n else 0  # template row for the padding (a particle of the last body)
+
+    def rows(a, pad):
+        a = np.asarray(a)[perm]
+        return np.concatenate([a, pad.astype(a.dtype)]) if n_pad else a
+
+    def tile_last(a):
+        a = np.asarray(a)
+        return np.repeat(a[last:last + 1], n_pad, axis=0)
+
+    pad_idx = n + np.arange(n_pad)
+    pad_X = _pad_positions(np.asarray(g.X), float(np.max(np.asarray(g.spacing))), n_pad,
+                           (np.asarray(g.wall_point), np.asarray(g.wall_normal)), r_search) if n_pad else None
+    new = {}
+    for name in _ROW_FIELDS:
+        a = getattr(g, name)
+        if a is None:
+            continue
+        a = np.asarray(a)
+        if name == "X":
+            pad = pad_X if n_pad else a[:0]
+        elif name == "nbr":
+            a = ext_map[a]
+            pad = np.repeat(pad_idx[:, None], K, axis=1)
+        elif name == "partner_row":
+            a = inv[a]
+            pad = np.repeat(pad_idx[:, None], K, axis=1)
+        elif name == "partner_slot":
+            pad = np.tile(np.arange(K)[None], (n_pad, 1))
+        elif name == "mask":
+            pad = np.zeros((n_pad, K), bool)
+        elif name == "bc_mask":
+            pad = np.ones((n_pad,) + a.shape[1:], bool)
+        elif name in ("bc_value", "dX", "grad0", "w0", "area0", "gt0", "damage_region"):
+            pad = np.zeros((n_pad,) + a.shape[1:], a.dtype)
+        elif name == "L0":
+            pad = np.broadcast_to(np.eye(a.shape[-1], dtype=a.dtype), (n_pad,) + a.shape[1:])
+        else:  # mass, nbr_sign, area_norm, strength_scale: the template's values (1s, a mass > 0)
+            pad = tile_last(a) if name == "mass" else np.ones((n_pad,) + a.shape[1:], a.dtype)
+        new[name] = rows(a, pad)
+    for name in _EXT_FIELDS:
+        a = np.asarray(getattr(g, name))
+        real = rows(a[:n], tile_last(a[:n]))
+        new[name] = np.concatenate([real, a[n:]])
+    new["ghost_src"] = inv[np.asarray(g.ghost_src)]
+    new["gauge_idx"] = inv[np.asarray(g.gauge_idx)]
+    geom = eqx.tree_at(lambda t: [getattr(t, f) for f in new], g, [jnp.asarray(v, getattr(g, f).dtype) for f, v in
+                                                                    new.items()])
+    static = dataclasses.replace(sim.static, n=npad, body_slices=tuple(
+        (a, (b + n_pad) if b == n else b, mi) for a, b, mi in sim.static.body_slices))
+
+    st = sim.carry.state
+    d = st.u.shape[-1]
+
+    def srow(a, kind):
+        a = np.asarray(a)
+        if kind == "zero":
+            pad = np.zeros((n_pad,) + a.shape[1:], a.dtype)
+        elif kind == "inf":
+            pad = np.full((n_pad,) + a.shape[1:], np.inf, a.dtype)
+        elif kind == "eye":
+            pad = np.broadcast_to(np.eye(d, dtype=a.dtype), (n_pad, d, d))
+        else:
+            pad = tile_last(a)
+        return jnp.asarray(rows(a, pad))
+
+    kinds = dict(u="zero", v="zero", s="zero", p="zero", q="zero", E="zero", eps_p="zero", F="eye", d="zero",
+                 D="zero", flag="zero", S="zero", t_break="inf", l_touch="inf")
+    state = eqx.tree_at(lambda s: [getattr(s, f) for f in kinds], st, [srow(getattr(st, f), kd) for f, kd in
+                                                                      kinds.items()])
+    state = eqx.tree_at(lambda s: s.history, state, {h: srow(v, "last") for h, v in st.history.items()})
+    clist = initial_contact_list(state, geom, static, capacity=sim.carry.clist.idx.shape[1])
+    clist = eqx.tree_at(lambda c: c.n_builds, clist, sim.carry.clist.n_builds)
+    carry = type(sim.carry)(state=state, clist=clist, errors=sim.carry.errors, step=sim.carry.step)
+    part = Partition(perm=perm, n=n, n_pad=n_pad, n_ghost=G, n_devices=k, contact=contact)
+    meta = dict(sim.meta)
+    meta["partition"] = part
+    meta["mesh"] = mesh
+    out = dataclasses.replace(sim, carry=carry, geom=geom, static=static, meta=meta)
+    return place(out)
+
+
+def _specs(tree, npad, mesh, contact="rows"):
+    row = NamedSharding(mesh, PartitionSpec("p"))
+    rep = NamedSharding(mesh, PartitionSpec())
+
+    def one(a):
+        if not isinstance(a, jax.Array | np.ndarray):
+            return None
+        return row if (a.ndim >= 1 and a.shape[0] == npad) else rep
+    return jax.tree_util.tree_map(one, tree)
+
+
+def place(sim):
+    """Put a sharded simulation's arrays on its mesh (rows sharded, the rest replicated)."""
+    part, mesh = sim.meta["partition"], sim.meta["mesh"]
+    npad = part.n + part.n_pad
+    carry = _put(sim.carry, npad, mesh, part.contact)
+    geom = _put(sim.geom, npad, mesh)
+    params = _put(sim.params, -1, mesh)
+    return dataclasses.replace(sim, carry=carry, geom=geom, params=params)
+
+
+def _put(tree, npad, mesh, contact="rows"):
+    arrays, rest = eqx.partition(tree, eqx.is_array)
+    if contact == "replicated" and hasattr(arrays, "clist"):
+        cl = arrays.clist
+        arrays = eqx.tree_at(lambda c: c.clist, arrays, jax.device_put(cl, NamedSharding(mesh, PartitionSpec())),
+                             is_leaf=lambda x: x is None)
+        specs = _specs(eqx.tree_at(lambda c: c.clist, arrays, None, is_leaf=lambda x: x is None), npad, mesh)
+        body = jax.device_put(eqx.tree_at(lambda c: c.clist, arrays, None, is_leaf=lambda x: x is None), specs)
+        arrays = eqx.tree_at(lambda c: c.clist, body, arrays.clist, is_leaf=lambda x: x is None)
+    else:
+        arrays = jax.device_put(arrays, _specs(arrays, npad, mesh))
+    return eqx.combine(arrays, rest)
+
+
+def _constrain(carry, npad, mesh, contact):
+    row = NamedSharding(mesh, PartitionSpec("p"))
+    rep = NamedSharding(mesh, PartitionSpec())
+
+    def one(a):
+        if a.ndim >= 1 and a.shape[0] == npad:
+            return jax.lax.with_sharding_constraint(a, row)
+        return a
+    state = jax.tree_util.tree_map(one, carry.state)
+    if contact == "rows":
+        clist = eqx.tree_at(lambda c: (c.idx, c.valid, c.slot), carry.clist,
+                            tuple(one(a) for a in (carry.clist.idx, carry.clist.valid, carry.clist.slot)))
+    else:
+        clist = jax.tree_util.tree_map(lambda a: jax.lax.with_sharding_constraint(a, rep), carry.clist)
+    return type(carry)(state=state, clist=clist, errors=carry.errors, step=carry.step)
+
+
+@eqx.filter_jit
+def _advance(carry, params, geom, static, n_outer: int, n_inner: int, mesh, npad: int, contact: str,
+             gauges_only: bool = False, checkpoint: bool = False):
+    from jax import lax
+
+    from .output.gauges import gauge_values
+    from .time.scan import energies, momentum
+    from .time.step import step
+
+    def inner(c, _):
+        c, out = step(_constrain(c, npad, mesh, contact), params, geom, static)
+        return _constrain(c, npad, mesh, contact), out
+
+    def block(c, _):
+        c, (pes, kes) = lax.scan(inner, c, None, length=n_inner)
+        g = gauge_values(c.state, geom, params, static)
+        if gauges_only:
+            return c, g
+        return c, (c.state.t, g, energies(c.state, kes[-1], pes[-1], geom), momentum(c.state, geom))
+
+    body = jax.checkpoint(block) if checkpoint else block
+    return lax.scan(body, _constrain(carry, npad, mesh, contact), None, length=n_outer)
+
+
+def advance(carry, params, geom, static, n_outer: int, n_inner: int, *, partition: Partition, mesh: Mesh,
+            gauges_only: bool = False, checkpoint: bool = False):
+    """:func:`jaxsph.time.scan.advance` for a sharded simulation: the same
+    blocks of :func:`~jaxsph.time.step.step`, with the carry's particle rows
+    kept on their shards at every step."""
+    return _advance(carry, params, geom, static, n_outer, n_inner, mesh, partition.n + partition.n_pad,
+                    partition.contact, gauges_only=gauges_only, checkpoint=checkpoint)
+
+
+def advance_for(sim):
+    """An ``advance`` with :func:`jaxsph.time.scan.advance`'s signature for
+    the driver (``driver.run(..., advance=advance_for(sim))``)."""
+    part, mesh = sim.meta["partition"], sim.meta["mesh"]
+
+    def adv(carry, params, geom, static, n_outer, n_inner, **kw):
+        return advance(carry, params, geom, static, n_outer, n_inner, partition=part, mesh=mesh, **kw)
+    return adv
+
+
+def unshard_carry(carry, part: Partition):
+    """The carry in the original particle order on the host, padding removed
+    (the contact list's rows too; its partner indices stay those of the
+    sharded order).  Particle indices in ``errors`` are mapped back."""
+    perm_inv = part.inverse
+    n = part.n
+
+    def st(a):
+        a = np.asarray(a)
+        return jnp.asarray(a[:n][perm_inv]) if a.ndim >= 1 and a.shape[0] == n + part.n_pad else jnp.asarray(a)
+    state = jax.tree_util.tree_map(st, carry.state)
+    err = carry.errors
+
+    def back(i):
+        i = int(i)
+        return jnp.asarray(part.perm[i] if 0 <= i < n else i, jnp.int32)
+    errors = type(err)(cfl_step=err.cfl_step, cfl_particle=back(err.cfl_particle), cfl_ratio=err.cfl_ratio,
+                       nan_step=err.nan_step, nan_particle=back(err.nan_particle), nan_field=err.nan_field)
+    clist = jax.tree_util.tree_map(lambda a: jnp.asarray(np.asarray(a)), carry.clist)
+    return type(carry)(state=state, clist=clist, errors=errors, step=jnp.asarray(np.asarray(carry.step)))
+
+
+def unshard(sim, original):
+    """``original`` (the unsharded simulation it was made from) with the
+    state of the sharded ``sim``, in the original order (host arrays).  The
+    contact list is rebuilt in the original order."""
+    from .time.step import initial_contact_list
+
+    part = sim.meta["partition"]
+    c = unshard_carry(sim.carry, part)
+    clist = initial_contact_list(c.state, original.geom, original.static,
+                                 capacity=int(sim.carry.clist.idx.shape[1]))
+    clist = eqx.tree_at(lambda t: t.n_builds, clist, c.clist.n_builds)
+    carry = type(c)(state=c.state, clist=clist, errors=c.errors, step=c.step)
+    static = dataclasses.replace(original.static, contact_capacity=sim.static.contact_capacity,
+                                 cell_capacity=sim.static.cell_capacity)
+    return dataclasses.replace(original, carry=carry, static=static)
+
+
+class _WriterProxy:
+    """Hands a run writer the carry and the result in the original order."""
+
+    def __init__(self, writer, part, original):
+        self._w, self._part, self._orig = writer, part, original
+
+    def __getattr__(self, name):
+        return getattr(self._w, name)
+
+    def append(self, t, g, e, m, carry):
+        return self._w.append(t, g, e, m, unshard_carry(carry, self._part))
+
+    def close(self, res, **kw):
+        res = dataclasses.replace(res, sim=unshard(res.sim, self._orig))
+        return self._w.close(res, **kw)
+
+
+def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", order=None, pad_multiple=None,
+        writer=None, checkpoint=None, start=None, **kw):
+    """:func:`jaxsph.time.driver.run` on ``devices`` (an int, a list, None:
+    all): :func:`shard`, run, and the :class:`~jaxsph.time.driver.Result`
+    with ``res.sim`` in the original order (:func:`unshard`).  ``writer``
+    and ``checkpoint`` see the original order too."""
+    from .time import driver
+
+    original = sim
+    if start is not None:
+        sim = dataclasses.replace(sim, carry=start[0])
+    s = shard(sim, devices, contact=contact, order=order, pad_multiple=pad_multiple)
+    part = s.meta["partition"]
+    if start is not None:
+        start = (s.carry,) + tuple(start[1:])
+    w = None if writer is None else _WriterProxy(writer, part, original)
+    ck = None if checkpoint is None else (
+        lambda sm, c, d, r: checkpoint(unshard(sm, original), unshard_carry(c, part), d, r))
+    # the driver re-allocates the contact list with initial_contact_list on the sharded arrays (fine)
+    res = driver.run(s, t_end, output_dt, writer=w, checkpoint=ck, start=start, advance_fn=advance_for(s), **kw)
+    res.sim = unshard(res.sim, original)
+    return res

@@ -1,0 +1,110 @@
+"""Sharded runs (``jaxsph.parallel``, issue #14 item 5) against the unsharded
+run, on 2 and 4 CPU host devices.
+
+The device count is fixed when JAX starts, so the comparison runs in a
+subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4``; it
+prints the largest differences as JSON.  The particle order is a random
+permutation within each body (the partition's reordering is exercised), and
+N = 135 (1-D) is padded to 136 (inert particles).
+
+Tolerances (measured: see README *Devices and ensembles*):
+
+- no damage: gauges and energies within 1e-12 of their peak; the final
+  state (u, v, s, p, E) within 1e-10 of each field's largest value (the
+  sums over shards reorder; measured <= 4e-12);
+- with damage (the hard bond model amplifies round-off): gauges within
+  1e-6 of their peak, 40x below the spread of a 1e-12 perturbation of the
+  impact speed (2.6e-5 of pmma_3's peak, README *Architecture*).
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+SCRIPT = r"""
+import json, sys
+import jax
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_dtype_promotion", "strict")
+import numpy as np
+from jaxsph import api, parallel
+from jaxsph.time import driver
+
+def rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(a))), 1e-300))
+
+out = {"n_devices": len(jax.devices())}
+import time
+for dmg, ks in (("none", (2, 4)), ("bond", (4,))):
+    cfg = api.config_for("panov", dim=1, sph__spacing="0.2 mm", run__t_end="7 us")
+    if dmg == "none":
+        cfg = api.set_config(cfg, "damage.model", "none")
+    sim = api.build(cfg)
+    r0 = driver.run(sim, 7.0, 0.05)
+    rng = np.random.default_rng(1)
+    order = np.concatenate([a + rng.permutation(b - a) for a, b, _ in sim.static.body_slices])
+    for k in ks:
+        t0 = time.perf_counter()
+        r = parallel.run(sim, 7.0, 0.05, devices=k, order=order)
+        print(dmg, k, "wall", time.perf_counter() - t0, "jit", r.jit_s, file=sys.stderr)
+        d = {"gauges": max(rel(r0.gauges[g], r.gauges[g]) for g in r0.gauges), "energy": rel(r0.energy, r.energy),
+             "n": int(r.sim.static.n), "broken0": int(np.sum(np.asarray(r0.sim.state.D) >= 1)),
+             "broken": int(np.sum(np.asarray(r.sim.state.D) >= 1))}
+        for f in ("u", "v", "s", "p", "E", "D"):
+            d[f] = rel(getattr(r0.sim.state, f), getattr(r.sim.state, f))
+        out[f"{dmg}_{k}"] = d
+print("RESULT " + json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def sharded():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    p = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT "):])
+
+
+def test_four_host_devices(sharded):
+    assert sharded["n_devices"] == 4
+
+
+@pytest.mark.parametrize("k", [2, 4])
+def test_sharded_equals_unsharded_no_damage(sharded, k):
+    d = sharded[f"none_{k}"]
+    assert d["n"] == 135  # the padding is removed from the result
+    assert d["gauges"] < 1e-12 and d["energy"] < 1e-12, d
+    for f in ("u", "v", "s", "p", "E"):
+        assert d[f] < 1e-10, (f, d)
+
+
+def test_sharded_equals_unsharded_with_damage(sharded):
+    d = sharded["bond_4"]
+    assert d["broken0"] > 0 and d["broken"] == d["broken0"], d  # the target spalls, the same bonds break
+    assert d["gauges"] < 1e-6, d
+
+
+def test_partition_keeps_bodies_contiguous():
+    from jaxsph import api, parallel
+
+    sim = api.build(api.config_for("panov", dim=2, sph__spacing="0.5 mm", extrusion__n_transverse=2))
+    order = parallel.partition_order(sim)
+    for a, b, _ in sim.static.body_slices:
+        assert sorted(order[a:b]) == list(range(a, b))
+    s = parallel.shard(sim, 1, pad_multiple=4)
+    part = s.meta["partition"]
+    assert (part.n, part.n_pad) == (108, 0) and s.static.n == 108
+    s = parallel.shard(sim, 1, pad_multiple=5)  # 108 -> 110: two inert particles, far away, no bonds, fixed
+    import numpy as np
+
+    assert s.static.n == 110 and s.static.body_slices[-1][1] == 110
+    assert not np.any(np.asarray(s.geom.mask[108:])) and np.all(np.asarray(s.geom.bc_mask[108:]))
+    assert np.all(np.asarray(s.geom.nbr[:108]) < 110 + sim.static.n_ghost)
+    assert np.all(np.asarray(s.geom.nbr[:108][np.asarray(sim.geom.nbr) >= 108]) >= 110)  # ghosts shifted
