@@ -146,7 +146,7 @@ def estimate(cfg: dict):
 
 
 def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force: bool = False,
-             argv=None, sim=None, warn=None, handle_signals: bool = False, _resume=None) -> Result:
+             argv=None, sim=None, warn=None, handle_signals: bool = False, devices=None, _resume=None) -> Result:
     """Build and run ``cfg``; write the run directory ``out`` if given.
 
     Before anything is built: the config, its time keys and its size are
@@ -167,6 +167,11 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     exception the files written so far are closed and kept (see
     :class:`~jaxsph.output.writer.RunWriter`).  A float64 config enables
     JAX's float64 as :func:`build` does.
+
+    ``devices`` (an int, a list of devices, or None: one device) shards the
+    particle arrays over that many devices (:mod:`jaxsph.parallel`); outputs
+    are in the original particle order.  On CPU the host must have been
+    started with that many devices (the CLI's ``--devices``).
     """
     import sys
 
@@ -193,8 +198,13 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
         require_float64("run.dtype = float64")
     args = (sim, res["run.t_end"], res["run.output_dt"])
     kw = dict(chunk_steps=res["run.chunk_steps"], progress=progress, handle_signals=handle_signals)
+    runner = run
+    if devices is not None and devices != 1:
+        from . import parallel
+
+        runner = lambda *a, **k: parallel.run(*a, devices=devices, **k)  # noqa: E731
     if out is None:
-        return run(*args, **kw)
+        return runner(*args, **kw)
     from .output import checkpoint as ckpt
     from .output.runlog import RunLog
 
@@ -210,7 +220,8 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     with RunWriter(out, sim, config_toml(cfg), snapshots=res["run.snapshots"], n_out_expected=n_out,
                    argv=argv, resume=None if start is None else {"done": start[1], "t_us": float(start[0].state.t)}) \
             as writer, log:
-        return run(*args, writer=writer, log=log, start=start, checkpoint=lambda s, c, d, r: ckpt.save(out, s, c, d, r),
+        return runner(*args, writer=writer, log=log, start=start,
+                      checkpoint=lambda s, c, d, r: ckpt.save(out, s, c, d, r),
                    checkpoint_every=res.get("run.checkpoint_every", 0.0), **kw)
 
 
@@ -218,7 +229,8 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
 RESUME_KEYS = ("run.t_end", "run.chunk_steps", "run.checkpoint_every")
 
 
-def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, handle_signals: bool = False) -> Result:
+def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, handle_signals: bool = False,
+           devices=None) -> Result:
     """Continue the run in ``out`` from ``out/checkpoint.npz`` with
     ``out/config.toml``, appending to its outputs; ``sets`` (``(key,
     value)`` pairs, only :data:`RESUME_KEYS`) e.g. extend ``run.t_end``.
@@ -245,7 +257,7 @@ def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, h
     if t_end < meta["t_us"] - 1e-9:
         raise C.ConfigError(f"--resume: run.t_end = {t_end:g} us is before the checkpoint's t = {meta['t_us']:.6g} us")
     return simulate(cfg, out, progress=progress, argv=argv, warn=warn, handle_signals=handle_signals,
-                    _resume=meta)
+                    devices=devices, _resume=meta)
 
 
 def load_config(path: str) -> dict:

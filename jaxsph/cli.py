@@ -59,6 +59,9 @@ def _parser():
                    "and exit without running")
     r.add_argument("--resume", action="store_true", help="continue the run in DIR (the target) from its checkpoint; "
                    "--set run.t_end=... extends it")
+    r.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="shard the particles over N devices (jaxsph.parallel; on CPU, N host devices are made; "
+                        "default: one device)")
     sub.add_parser("problems", help="list problems")
     sub.add_parser("materials", help="list the material database")
     s = sub.add_parser("show", help="print a problem's full config as TOML, or a material's values")
@@ -258,6 +261,10 @@ def _run_inner(args, argv):
     from .config import ConfigError
 
     kw = dict(progress=not args.no_progress, argv=["jaxsph"] + list(argv), handle_signals=True)
+    if args.devices is not None:
+        if args.devices < 1:
+            raise ConfigError(f"--devices {args.devices}: at least 1")
+        kw["devices"] = args.devices
     if args.resume:
         if args.out not in (None, args.target):
             raise ConfigError("--resume continues the run in its own directory (the target); drop --out")
@@ -283,6 +290,10 @@ def main(argv=None):
 
         return fit_spall.main(list(argv[1:]), prog="jaxsph fit")
     args = _parser().parse_args(argv)
+    if getattr(args, "devices", None):
+        from .parallel import set_host_devices
+
+        set_host_devices(args.devices)  # before JAX's backend starts (CPU host devices)
     from . import api
     from .config import ConfigError
     from .time.driver import Interrupted, SimulationError
