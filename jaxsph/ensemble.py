@@ -1,0 +1,161 @@
+"""Ensembles: one ``vmap``-ed scan over B parameter sets (sweeps,
+landscapes, several shots for calibration; issue #14 item 7).
+
+::
+
+    sim = jaxsph.build(cfg)
+    ens = ensemble(sim, 10.0, 0.01, {"damage.spall_strength": [1.0, 1.2, 1.4],
+                                     "flyer.velocity": [290.0, 304.0, 320.0]})
+    ens.gauges["pmma_3"]            # [B, T] internal units (Mbar); ens.gauge_GPa("pmma_3")
+
+The B members share the geometry and the static configuration (one
+compilation); what varies is a leaf of ``Params`` (:data:`PARAMS`) or a
+body's initial velocity (``"BODY.velocity"``, m/s along x, the problems'
+impact axis; only at t = 0).  Each member's result equals its own run
+(:func:`jaxsph.time.driver.run` with that config) to round-off
+(``tests/test_ensemble.py``).
+
+Memory: the scan carries B states, so the state, the contact list and the
+per-step temporaries are B times those of one run; the geometry (bonds,
+kernel gradients) is shared.  ``benchmarks/ensemble.py`` measures it.
+A contact-list overflow in any member grows the capacity and re-runs the
+chunk for all members (as the driver does for one run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["PARAMS", "Ensemble", "ensemble", "member_inputs"]
+
+# name -> (getter on Params, scale from the user unit to internal units, user unit)
+PARAMS = {
+    "damage.spall_strength": (lambda p: p.damage.spall_strength, 0.01, "GPa"),
+    "damage.d_crit": (lambda p: p.damage.law.d_crit, 1.0, "cm"),
+    "q1": (lambda p: p.q1, 1.0, ""),
+    "q2": (lambda p: p.q2, 1.0, ""),
+}
+_VELOCITY_SCALE = 1e-4  # m/s -> cm/µs
+
+
+@dataclasses.dataclass
+class Ensemble:
+    """``time [T]`` µs, ``gauges[name] [B, T]``, ``energy [B, T, 5]``,
+    ``momentum [B, T, d]``, the final batched ``carry``, ``values`` (the
+    inputs, user units), ``failed [B]`` (a check failed in that member: its
+    records after the failure are those of its frozen state), ``wall_s``."""
+
+    time: np.ndarray
+    gauges: dict
+    energy: np.ndarray
+    momentum: np.ndarray
+    carry: object
+    values: dict
+    failed: np.ndarray
+    wall_s: float
+    jit_s: float
+
+    def gauge_GPa(self, name):
+        return self.gauges[name] * 100.0
+
+
+def _body_slice(sim, name):
+    for b in sim.meta.get("bodies", []):
+        if b["name"] == name:
+            return b["slice"]
+    known = ", ".join(b["name"] for b in sim.meta.get("bodies", []))
+    raise KeyError(f"no body {name!r} for {name}.velocity (bodies: {known})")
+
+
+def member_inputs(sim, values: dict):
+    """Batched ``(params, carry)`` for the B members ``values`` (name -> [B], user units)."""
+    names = list(values)
+    vals = {k: np.atleast_1d(np.asarray(v, float)) for k, v in values.items()}
+    B = {len(v) for v in vals.values()}
+    if len(B) != 1:
+        raise ValueError(f"ensemble values of unequal lengths: { {k: len(v) for k, v in vals.items()} }")
+    B = B.pop()
+    p0, c0 = sim.params, sim.carry
+    dtype = c0.state.u.dtype
+    for k in names:
+        if k not in PARAMS and not k.endswith(".velocity"):
+            raise KeyError(f"unknown ensemble parameter {k!r}; known: {', '.join(PARAMS)}, BODY.velocity")
+        if k.endswith(".velocity") and float(c0.state.t) != 0.0:
+            raise ValueError(f"{k}: an initial velocity can only vary at t = 0 (the run is at t = {float(c0.state.t)})")
+
+    def one(v):
+        p, c = p0, c0
+        for j, k in enumerate(names):
+            if k in PARAMS:
+                get, scale, _ = PARAMS[k]
+                p = eqx.tree_at(get, p, (v[j] * scale).astype(get(p).dtype))
+            else:
+                a, b = _body_slice(sim, k[: -len(".velocity")])
+                vv = c.state.v.at[a:b, 0].set((v[j] * _VELOCITY_SCALE).astype(dtype))
+                c = eqx.tree_at(lambda t: t.state.v, c, vv)
+        return p, c
+
+    stacked = jnp.asarray(np.stack([vals[k] for k in names], axis=1), dtype)
+    p_arr, p_rest = eqx.partition(p0, eqx.is_array)
+    c_arr, c_rest = eqx.partition(c0, eqx.is_array)
+
+    def arrays(v):
+        p, c = one(v)
+        return eqx.filter(p, eqx.is_array), eqx.filter(c, eqx.is_array)
+    pb, cb = jax.vmap(arrays)(stacked)
+    return eqx.combine(pb, p_rest), eqx.combine(cb, c_rest), B
+
+
+@eqx.filter_jit
+def _advance_batch(carry, params, geom, static, n_outer: int, n_inner: int):
+    from .time.scan import advance
+
+    return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner))(carry, params)
+
+
+def ensemble(sim, t_end: float, output_dt: float | None = None, values: dict | None = None, *,
+             chunk_steps: int = 2000) -> Ensemble:
+    """Run the B members ``values`` (name -> [B] in user units: GPa for
+    ``damage.spall_strength``, cm for ``damage.d_crit``, m/s for
+    ``BODY.velocity``) of ``sim`` to ``t_end`` (µs) in one ``vmap``-ed scan
+    per chunk, recording every ``output_dt`` (µs)."""
+    import time as _time
+
+    from .time.driver import _chunk_plan
+    from .time.step import initial_contact_list
+
+    values = dict(values or {})
+    params, carry, B = member_inputs(sim, values)
+    n_inner, n_out, per_chunk = _chunk_plan(sim.dt, t_end, output_dt, chunk_steps)
+    static, recs, done, jit_s, regrow = sim.static, [], 0, None, 0
+    t0 = _time.perf_counter()
+    while done < n_out:
+        m = min(per_chunk, n_out - done)
+        tc = _time.perf_counter()
+        new, rec = _advance_batch(carry, params, sim.geom, static, m, n_inner)
+        rec = jax.tree_util.tree_map(np.asarray, rec)
+        jit_s = _time.perf_counter() - tc if jit_s is None else jit_s
+        over = np.asarray(new.clist.overflow)
+        if over.any():
+            regrow += 1
+            if regrow > 20:
+                raise RuntimeError("ensemble: the contact list keeps overflowing")
+            need = int(np.max(np.asarray(new.clist.max_count)))
+            static = dataclasses.replace(static, contact_capacity=need + max(4, need // 2)) \
+                if need > static.contact_capacity else dataclasses.replace(static, cell_capacity=2 * static.cell_capacity)
+            cl = jax.vmap(lambda st: initial_contact_list(st, sim.geom, static))(carry.state)
+            carry = type(carry)(state=carry.state, clist=cl, errors=carry.errors, step=carry.step)
+            continue
+        recs.append(rec)
+        carry, done = new, done + m
+    t_rec = np.concatenate([r[0][0] for r in recs])
+    g = np.concatenate([r[1] for r in recs], axis=1)
+    return Ensemble(time=t_rec, gauges={gg.name: g[:, :, k] for k, gg in enumerate(sim.gauges)},
+                    energy=np.concatenate([r[2] for r in recs], axis=1),
+                    momentum=np.concatenate([r[3] for r in recs], axis=1), carry=carry, values=values,
+                    failed=np.asarray(carry.errors.failed), wall_s=_time.perf_counter() - t0, jit_s=jit_s or 0.0)
