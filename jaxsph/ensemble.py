@@ -19,7 +19,11 @@ Memory: the scan carries B states, so the state, the contact list and the
 per-step temporaries are B times those of one run; the geometry (bonds,
 kernel gradients) is shared.  ``benchmarks/ensemble.py`` measures it.
 A contact-list overflow in any member grows the capacity and re-runs the
-chunk for all members (as the driver does for one run).
+chunk for all members (as the driver does for one run).  The contact list
+is rebuilt for all members when one member needs it
+(:func:`jaxsph.sph.neighbours.needs_rebuild` reduces over the vmap axis), so
+the rebuild stays a ``lax.cond``; a member's extra rebuilds change only the
+order of its contact sums (round-off).
 """
 
 from __future__ import annotations
@@ -113,9 +117,10 @@ def member_inputs(sim, values: dict):
 
 @eqx.filter_jit
 def _advance_batch(carry, params, geom, static, n_outer: int, n_inner: int):
+    from .sph.neighbours import ENSEMBLE_AXIS
     from .time.scan import advance
 
-    return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner))(carry, params)
+    return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner), axis_name=ENSEMBLE_AXIS)(carry, params)
 
 
 def ensemble(sim, t_end: float, output_dt: float | None = None, values: dict | None = None, *,

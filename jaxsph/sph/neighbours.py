@@ -115,10 +115,21 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
                        max_count=max_count, n_builds=n_builds)
 
 
+# the vmap axis of an ensemble (jaxsph.ensemble): inside it, one member's
+# rebuild rebuilds every member's list, so the rebuild stays a lax.cond (a
+# batched predicate would turn it into a select: a rebuild at every step)
+ENSEMBLE_AXIS = "jaxsph_ensemble"
+
+
 def needs_rebuild(x_ext, clist: ContactList, skin):
-    """True when some particle moved more than ``skin/2`` since the build."""
+    """True when some particle moved more than ``skin/2`` since the build
+    (in an ensemble: in some member)."""
     disp = jnp.max(jnp.sum((x_ext - clist.x_build) ** 2, axis=-1))
-    return disp > (0.5 * skin) ** 2
+    need = disp > (0.5 * skin) ** 2
+    try:
+        return jax.lax.psum(need.astype(jnp.int32), ENSEMBLE_AXIS) > 0
+    except NameError:  # not inside an ensemble's vmap
+        return need
 
 
 def brute_force_pairs(x_ext, n_real, r_search):
