@@ -42,22 +42,35 @@ def measure(dim, t_end, checkpoint, spacing="0.1 mm", time_it=False):
         fj = jax.jit(f)
         fj(th).block_until_ready()
         comp(th).block_until_ready()
-        t0 = time.perf_counter(); fj(th).block_until_ready(); tf = time.perf_counter() - t0
-        t0 = time.perf_counter(); comp(th).block_until_ready(); tg = time.perf_counter() - t0
-        row.update(forward_s=tf, grad_s=tg, ratio=tg / tf)
+        def best(fn, clock):  # the best of 3 (the machine may be shared)
+            ts = []
+            for _ in range(3):
+                t0 = clock(); fn(th).block_until_ready(); ts.append(clock() - t0)
+            return min(ts)
+        tf, tg = best(fj, time.perf_counter), best(comp, time.perf_counter)
+        cf, cg = best(fj, time.process_time), best(comp, time.process_time)
+        row.update(forward_s=tf, grad_s=tg, ratio=tg / tf, cpu_ratio=cg / cf)
     return row
 
 
 def main():
-    print("| dim | steps (after t_split) | checkpoint | particles | temp MB | forward s | grad s | grad/forward |")
-    print("|---:|---:|---|---:|---:|---:|---:|---:|")
+    only = sys.argv[1:]  # e.g. "1:7.5" to measure one case (timed, with checkpointing)
+    if only:
+        for case in only:
+            dim, t_end = case.split(":")
+            r = measure(int(dim), float(t_end), True, time_it=True)
+            print(r, flush=True)
+        return 0
+    print("| dim | steps (after t_split) | checkpoint | particles | temp MB | forward s | grad s | grad/forward "
+          "(wall) | grad/forward (CPU time) |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|")
     for dim, ends in ((1, (4.5, 5.5, 7.5)), (2, (4.5, 5.5))):
         for t_end in ends:
             for ck in (True, False):
                 r = measure(dim, t_end, ck, time_it=(t_end == ends[-1]))
                 print(f"| {r['dim']} | {r['steps']} | {r['checkpoint']} | {r['n_particles']} | {r['temp_MB']:.1f} | "
                       f"{r.get('forward_s', float('nan')):.2f} | {r.get('grad_s', float('nan')):.2f} | "
-                      f"{r.get('ratio', float('nan')):.1f} |", flush=True)
+                      f"{r.get('ratio', float('nan')):.1f} | {r.get('cpu_ratio', float('nan')):.1f} |", flush=True)
     return 0
 
 

@@ -73,6 +73,7 @@ def sharded():
 
 
 def test_four_host_devices(sharded):
+    print(json.dumps(sharded, indent=1))  # the measured differences (pytest -s)
     assert sharded["n_devices"] == 4
 
 

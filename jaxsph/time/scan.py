@@ -13,6 +13,8 @@ from .step import Carry, step
 
 __all__ = ["advance", "energies", "momentum"]
 
+UNROLL_MAX = 8  # steps of a checkpointed block unrolled (compile time grows with it)
+
 
 def energies(state, ke, pe, geom):
     """``[kinetic, internal, contact, hourglass, boundary_work]``.  Kinetic
@@ -43,14 +45,19 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, g
     backward pass (``jax.checkpoint`` on the outer scan body): reverse-mode
     memory is ``n_outer`` carries plus one block of ``n_inner``, instead of
     one carry per step.  Under ``jax.grad`` capacities are frozen: the caller
-    must check ``carry.clist.overflow``.
+    must check ``carry.clist.overflow``.  With ``checkpoint`` the steps of a
+    block are unrolled (up to :data:`UNROLL_MAX`): the block's backward pass
+    then has no inner loop over stacked residuals (1-D Panov: gradient /
+    forward CPU time 8.2 -> 5.5, ``benchmarks/grad_memory.py``).
     """
 
     def inner(c, _):
         return step(c, params, geom, static)
 
+    unroll = min(n_inner, UNROLL_MAX) if checkpoint else 1
+
     def block(c, _):
-        c, (pes, kes) = lax.scan(inner, c, None, length=n_inner)
+        c, (pes, kes) = lax.scan(inner, c, None, length=n_inner, unroll=unroll)
         g = gauge_values(c.state, geom, params, static)
         if gauges_only:
             return c, g
