@@ -105,8 +105,8 @@ def member_inputs(sim, values: dict):
         return p, c
 
     stacked = jnp.asarray(np.stack([vals[k] for k in names], axis=1), dtype)
-    p_arr, p_rest = eqx.partition(p0, eqx.is_array)
-    c_arr, c_rest = eqx.partition(c0, eqx.is_array)
+    p_rest = eqx.partition(p0, eqx.is_array)[1]
+    c_rest = eqx.partition(c0, eqx.is_array)[1]
 
     def arrays(v):
         p, c = one(v)

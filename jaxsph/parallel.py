@@ -261,7 +261,7 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     return place(out)
 
 
-def _specs(tree, npad, mesh, contact="rows"):
+def _specs(tree, npad, mesh):
     row = NamedSharding(mesh, PartitionSpec("p"))
     rep = NamedSharding(mesh, PartitionSpec())
 
