@@ -26,6 +26,8 @@ from .ghosts import GhostSet, no_ghosts
 
 __all__ = ["BondTable", "build_bonds", "brute_force_bonds"]
 
+_CHUNK = 1 << 22  # bonds (or bond slots) per chunk of the set-up loops
+
 
 @dataclasses.dataclass(frozen=True)
 class BondTable:
@@ -53,20 +55,92 @@ class BondTable:
         return int(self.mask.sum())
 
 
-def _transform_key(sign, offset, scale):
-    return (tuple(int(a) for a in sign), tuple(int(round(o / scale)) for o in offset))
+def _directed_pairs(X, Xe, h, he, body, be, kappa):
+    """Bonds ``(row, col)`` (real row, extended col) sorted by ``row * Ne + col``.
+
+    One k-d tree pair query over the extended set (each unordered pair once),
+    the exact test ``|X_j - X_i| < κ h_ij`` in chunks, then both directions of
+    real–real pairs.  Returns the sorted int64 keys ``row * Ne + col``."""
+    n, ne = len(X), len(Xe)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    # a hair beyond κ h_max: the tree's distances need not round like numpy's
+    pairs = cKDTree(Xe).query_pairs(kappa * he.max() * (1.0 + 1e-9), output_type="ndarray")
+    pairs = pairs[pairs[:, 0] < n]  # a < b: the first end is the real one if either is
+    keys = []
+    for c in range(0, len(pairs), _CHUNK):
+        a, b = pairs[c:c + _CHUNK, 0], pairs[c:c + _CHUNK, 1]
+        r = np.linalg.norm(Xe[b] - X[a], axis=1)
+        keep = (be[b] == body[a]) & (r < kappa * 0.5 * (h[a] + he[b]))
+        a, b = a[keep], b[keep]
+        real = b < n
+        keys += [a * ne + b, b[real] * ne + a[real]]
+    del pairs
+    out = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    out.sort()
+    return out
 
 
-def _ext_keys(n: int, d: int, ghosts: GhostSet, scale: float):
-    """``(source, transform)`` key of each extended particle, and the key of
-    the inverse transform (``X = S X' - S o``) used to find partner copies."""
-    ident = _transform_key(np.ones(d), np.zeros(d), scale)
-    keys = [(i, ident) for i in range(n)]
-    inv = [ident] * n
-    for s, sg, o in zip(ghosts.src, ghosts.sign, ghosts.offset):
-        keys.append((int(s), _transform_key(sg, o, scale)))
-        inv.append(_transform_key(sg, -sg * o, scale))
-    return keys, inv
+def _transform_ids(d, ghosts, scale):
+    """Integer id of each extended particle's transform (0 = identity for real
+    particles) and the id of each transform's inverse (``-1`` if no ghost
+    carries it).  A transform is ``X -> sign * X + offset``; its inverse is
+    ``X -> sign * X - sign * offset``; offsets compare after rounding to
+    ``scale``."""
+    def key(sign, off):
+        return np.concatenate([np.rint(sign).astype(np.int64), np.rint(off / scale).astype(np.int64)], axis=1)
+
+    fwd = key(np.concatenate([np.ones((1, d)), ghosts.sign]), np.concatenate([np.zeros((1, d)), ghosts.offset]))
+    table, tid = np.unique(fwd, axis=0, return_inverse=True)
+    tid = tid.ravel()
+    ident = tid[0]
+    inv_keys = key(ghosts.sign, -ghosts.sign * ghosts.offset)
+    inv = np.full(len(table), -1, np.int64)
+    inv[ident] = ident
+    if len(inv_keys):
+        uniq, which = np.unique(inv_keys, axis=0, return_inverse=True)
+        match = np.array([next(iter(np.nonzero(np.all(table == u, axis=1))[0]), -1) for u in uniq])
+        inv[tid[1:]] = match[which.ravel()]
+    return tid, inv, ident
+
+
+def _partner_slots(keys, rowptr, n, ne, src_e, tid, inv, ident):
+    """Slot of each bond's partner copy in the partner's row: bond ``(i, e)``
+    with ``e = (s, R)`` has partner ``(s, (i, R⁻¹))``, found by a binary
+    search in row ``s`` (rows are sorted).  Returns ``(partner_row,
+    partner_slot)`` per bond (flat, in key order); raises ``RuntimeError``
+    naming the first bond without a partner copy."""
+    ntr = len(inv)
+    tid_e = np.concatenate([np.full(n, ident, np.int64), tid[1:]])
+    ekey = src_e * ntr + tid_e  # (source, transform) of each extended particle
+    order = np.argsort(ekey, kind="stable")
+    ekey_sorted = ekey[order]
+    cols = (keys % ne).astype(np.int32)
+    counts = np.diff(rowptr)
+    prow = np.empty(len(keys), np.int32)
+    pslot = np.empty(len(keys), np.int32)
+    steps = int(np.ceil(np.log2(max(int(counts.max(initial=1)), 1) + 1)))
+    for c in range(0, len(keys), _CHUNK):
+        i, e = keys[c:c + _CHUNK] // ne, cols[c:c + _CHUNK]
+        mirror, ok = i.copy(), np.ones(len(i), bool)
+        ghost = np.nonzero(e >= n)[0]  # real partners: the mirror of i is i itself
+        if len(ghost):
+            want = i[ghost] * ntr + inv[tid_e[e[ghost]]]
+            at = np.maximum(np.searchsorted(ekey_sorted, want, side="right") - 1, 0)  # the last of equal keys
+            ok[ghost] = (inv[tid_e[e[ghost]]] >= 0) & (ekey_sorted[at] == want)
+            mirror[ghost] = order[at]
+        s = src_e[e]
+        lo, hi = np.zeros(len(i), np.int64), counts[s]
+        for _ in range(steps):  # first slot of row s whose partner is >= mirror
+            mid = (lo + hi) // 2
+            go = (mid < hi) & (cols[rowptr[s] + np.minimum(mid, counts[s] - 1)] < mirror)
+            lo, hi = np.where(go, mid + 1, lo), np.where(go, hi, mid)
+        ok &= (lo < counts[s]) & (cols[rowptr[s] + np.minimum(lo, counts[s] - 1)] == mirror)
+        if not ok.all():
+            bad = int(np.argmin(ok))
+            raise RuntimeError(f"bond ({int(i[bad])}, {int(e[bad])}) has no partner copy; ghost band too narrow")
+        prow[c:c + _CHUNK], pslot[c:c + _CHUNK] = s, lo
+    return prow, pslot
 
 
 def build_bonds(
@@ -76,6 +150,10 @@ def build_bonds(
 
     ``X [N, d]`` reference positions, ``h [N]`` smoothing lengths, ``body [N]``
     body ids.  Raises ``ValueError`` naming a particle that has no bond.
+    Vectorised and O(N): one tree pair query, the distance test in chunks,
+    one sort of integer keys ``row * Ne + col`` (so each row holds its
+    partners in ascending extended index) and a scatter into the padded
+    int32 arrays; partner copies by ``searchsorted`` on the same keys.
     """
     X = np.asarray(X, float)
     n, d = X.shape
@@ -84,15 +162,9 @@ def build_bonds(
     Xe = np.concatenate([X, ghosts.X])
     he = np.concatenate([h, h[ghosts.src]])
     be = np.concatenate([body, body[ghosts.src]])
-    tree = cKDTree(Xe)
-    lists = tree.query_ball_point(X, r=kappa * he.max())
-    rows = []
-    for i, cand in enumerate(lists):
-        cand = np.asarray(sorted(cand), dtype=int)
-        r = np.linalg.norm(Xe[cand] - X[i], axis=1)
-        keep = (cand != i) & (be[cand] == body[i]) & (r < kappa * 0.5 * (h[i] + he[cand]))
-        rows.append(cand[keep])
-    counts = np.array([len(r) for r in rows])
+    ne = len(Xe)
+    keys = _directed_pairs(X, Xe, h, he, body, be, kappa)
+    counts = np.bincount(keys // ne, minlength=n) if n else np.zeros(0, np.int64)
     if n and counts.min() == 0:
         i = int(np.argmin(counts))
         raise ValueError(
@@ -100,28 +172,36 @@ def build_bonds(
             f"the smoothing length h = {h[i]:.4g} cm is too small for the spacing (need κh > spacing)"
         )
     K = int(counts.max()) if n else 0
-    nbr = np.tile(np.arange(n)[:, None], (1, K))
+    rowptr = np.concatenate([[0], np.cumsum(counts)])
+    row = np.repeat(np.arange(n, dtype=np.int32), counts)
+    slot = (np.arange(len(keys)) - rowptr[row]).astype(np.int32)
+    nbr = np.tile(np.arange(n, dtype=np.int32)[:, None], (1, K))
+    nbr[row, slot] = keys % ne
     mask = np.zeros((n, K), bool)
-    for i, r in enumerate(rows):
-        nbr[i, : len(r)] = r
-        mask[i, : len(r)] = True
-    dX = np.where(mask[..., None], Xe[nbr] - X[:, None, :], 0.0)
+    mask[row, slot] = True
 
     scale = 1e-6 * max(float(np.ptp(Xe)) if Xe.size else 1.0, 1e-12)
-    keys, inv = _ext_keys(n, d, ghosts, scale)
-    index = {k: e for e, k in enumerate(keys)}
-    slot_of = [{int(e): k for k, e in enumerate(r)} for r in rows]
-    prow = np.tile(np.arange(n)[:, None], (1, K))
-    pslot = np.zeros((n, K), int)
-    for i, r in enumerate(rows):
-        for k, e in enumerate(r):
-            s = keys[e][0]
-            mirror_i = index.get((i, inv[e]))
-            if mirror_i is None or mirror_i not in slot_of[s]:
-                raise RuntimeError(f"bond ({i}, {e}) has no partner copy; ghost band too narrow")
-            prow[i, k] = s
-            pslot[i, k] = slot_of[s][mirror_i]
-    return BondTable(nbr=nbr, mask=mask, partner_row=prow, partner_slot=pslot, dX=dX)
+    src_e = np.concatenate([np.arange(n), ghosts.src]).astype(np.int64)
+    tid, inv, ident = _transform_ids(d, ghosts, scale)
+    pr, ps = _partner_slots(keys, rowptr, n, ne, src_e, tid, inv, ident)
+    del keys
+    prow = np.tile(np.arange(n, dtype=np.int32)[:, None], (1, K))
+    pslot = np.zeros((n, K), np.int32)
+    prow[row, slot] = pr
+    pslot[row, slot] = ps
+    del pr, ps, row, slot
+    return BondTable(nbr=nbr, mask=mask, partner_row=prow, partner_slot=pslot, dX=_bond_vectors(X, Xe, nbr, mask))
+
+
+def _bond_vectors(X, Xe, nbr, mask):
+    """``dX [N, K, d] = X_j - X_i`` (0 on padding), row chunk by row chunk."""
+    n, K = nbr.shape
+    dX = np.zeros((n, K, X.shape[1]))
+    step = max(1, _CHUNK // max(K, 1))
+    for a in range(0, n, step):
+        b = min(n, a + step)
+        dX[a:b] = np.where(mask[a:b, :, None], Xe[nbr[a:b]] - X[a:b, None, :], 0.0)
+    return dX
 
 
 def brute_force_bonds(X, h, body, kappa):
