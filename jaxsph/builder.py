@@ -29,9 +29,11 @@ from .sph import ghosts as _ghosts
 from .sph.kernels import make_kernel
 from .state import Geometry, Ledger, Params, State, Static
 from .time.checks import Errors
-from .time.step import Carry, initial_contact_list
+from .time.step import Carry
 
 __all__ = ["Body", "Gauge", "Numerics", "Simulation", "assemble", "lattice_block", "reference_wave_speed"]
+
+_ROW_CHUNK = 1 << 21  # bond slots per chunk of the set-up loops
 
 
 @dataclasses.dataclass
@@ -158,7 +160,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     i32 = lambda a: jnp.asarray(a, jnp.int32)  # noqa: E731
     bond = _bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
-                          strength_scatter, scatter_seed)
+                          strength_scatter, scatter_seed, jnp.dtype(dtype))
     bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
     gidx, gw = _gauge_arrays(gauges)
     sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
@@ -167,15 +169,14 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
         nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), nbr_sign=f(sign_e[table.nbr]), dX=f(table.dX),
-        **{k: f(v) for k, v in bond.items()},
-        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros_like(f(bond["grad0"])),
+        partner_slot=i32(table.partner_slot), nbr_sign=jnp.asarray(sign_e.astype(dtype)[table.nbr]),
+        dX=f(table.dX), **{k: jnp.asarray(v) for k, v in bond.items()},
+        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros((n, table.K, dim), dtype),
         bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
     # reference correction (used as is while no bond can break)
-    L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), numerics.correction)
-    geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
+    geom = dataclasses.replace(geom, **_reference_correction(geom, numerics.correction, dtype))
     params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
                     contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
     state, v0 = _initial_state(bodies, slices, materials, n, dim, table.K, dtype)
@@ -185,11 +186,12 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         contact_skin=numerics.contact_skin, hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))),
         gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
     )
-    # measure the contact-list occupancy at t = 0 and allocate with margin
-    probe = initial_contact_list(state, geom, static, capacity=max(64, 4 * table.K))
+    # measure the contact-list occupancy at t = 0 and allocate with margin (max_count is the
+    # count before capping, so a probe of capacity 1 measures it; jitted: no [N, M, d] temporaries)
+    probe = _initial_contact_list(state, geom, static, capacity=1)
     cap = int(probe.max_count) + max(8, int(0.5 * int(probe.max_count)))
     static = dataclasses.replace(static, contact_capacity=cap)
-    carry = Carry(state=state, clist=initial_contact_list(state, geom, static), errors=Errors.none(dtype),
+    carry = Carry(state=state, clist=_initial_contact_list(state, geom, static), errors=Errors.none(dtype),
                   step=jnp.asarray(0, jnp.int32))
     meta = {
         "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": int(table.mask[:, :].sum()),
@@ -272,36 +274,86 @@ def _moduli_and_time_step(bodies, materials, body, ghosts, spacing, cfl, dt, out
     return K_c, rho_c, np.sqrt(K_c / rho_c), dt
 
 
-def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, scatter, seed):
+def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, scatter, seed, dtype):
     """Reference kernel gradients and values, Swegle and normalised areas, the
-    damage region and the per-bond strength multiplier (float64 numpy)."""
+    damage region and the per-bond strength multiplier (numpy in ``dtype``,
+    computed in float64 in row chunks: no ``[N, K, d]`` float64 temporaries)."""
     he = np.concatenate([h, h[ghosts.src]])
     V0 = se**dim
-    hij = 0.5 * (h[:, None] + he[table.nbr])
-    dXij = -table.dX  # X_i - X_j
-    g = np.asarray(kern.grad(jnp.asarray(dXij), jnp.asarray(hij)))
-    g = np.where(table.mask[..., None], g, 0.0)
-    w0 = np.where(table.mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1), jnp.asarray(hij))), 0.0)
-    area0 = V0[:n, None] * V0[table.nbr] * np.linalg.norm(g, axis=-1)
-    rij = np.linalg.norm(table.dX, axis=-1)
-    area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[:n, None]),
-                                           jnp.asarray(se[table.nbr]), dim, kernel))
-    area_norm = np.where(table.mask, area_norm, 1.0)
     region = np.ones(n, bool) if damage_region is None else np.asarray(damage_region, bool)
     region_e = np.concatenate([region, region[ghosts.src]])
-    bond_region = (region[:, None] & region_e[table.nbr] & table.mask).astype(float)
-    strength_scale = np.ones(table.mask.shape)
-    if scatter > 0:
-        rng = np.random.default_rng(seed)
-        raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
-        # one value per bond: the copy in the lower (row, slot) position wins
-        pr, ps = table.partner_row, table.partner_slot
-        rows = np.arange(n)[:, None] * np.ones_like(ps)
-        first = (rows < pr) | ((rows == pr) & (np.arange(ps.shape[1])[None, :] <= ps))
-        strength_scale = np.where(first, raw, raw[pr, ps])
-        strength_scale = np.where(table.mask, strength_scale, 1.0)
-    return dict(grad0=g, w0=w0, area0=area0, area_norm=area_norm, damage_region=bond_region,
-                strength_scale=strength_scale)
+    K = table.K
+    out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), dtype)
+           for k in ("grad0", "w0", "area0", "area_norm", "damage_region")}
+    step = max(1, _ROW_CHUNK // max(K, 1))
+    for a in range(0, n, step):
+        rows = slice(a, min(n, a + step))
+        nbr, mask = table.nbr[rows], table.mask[rows]
+        hij = 0.5 * (h[rows, None] + he[nbr])
+        dXij = -table.dX[rows]  # X_i - X_j
+        g = np.asarray(kern.grad(jnp.asarray(dXij), jnp.asarray(hij)))
+        g = np.where(mask[..., None], g, 0.0)
+        out["grad0"][rows] = g
+        out["w0"][rows] = np.where(mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1),
+                                                           jnp.asarray(hij))), 0.0)
+        out["area0"][rows] = V0[rows, None] * V0[nbr] * np.linalg.norm(g, axis=-1)
+        rij = np.linalg.norm(table.dX[rows], axis=-1)
+        area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[rows, None]),
+                                               jnp.asarray(se[nbr]), dim, kernel))
+        out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
+        out["damage_region"][rows] = (region[rows, None] & region_e[nbr] & mask).astype(float)
+    out["strength_scale"] = _strength_scale(table, n, scatter, seed).astype(dtype)
+    return out
+
+
+def _strength_scale(table, n, scatter, seed):
+    """Seeded per-bond multiplier of the spall strength (1 without scatter),
+    the same on both copies of a bond."""
+    if scatter <= 0:
+        return np.ones(table.mask.shape)
+    rng = np.random.default_rng(seed)
+    raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
+    # one value per bond: the copy in the lower (row, slot) position wins
+    pr, ps = table.partner_row, table.partner_slot
+    rows = np.arange(n)[:, None] * np.ones_like(ps)
+    first = (rows < pr) | ((rows == pr) & (np.arange(ps.shape[1])[None, :] <= ps))
+    strength_scale = np.where(first, raw, raw[pr, ps])
+    return np.where(table.mask, strength_scale, 1.0)
+
+
+def _initial_contact_list(state, geom, static, capacity=None):
+    """:func:`jaxsph.time.step.initial_contact_list` with the search jitted
+    (XLA fuses the ``[N, 3^d × cell_capacity]`` candidate gathers, which
+    op-by-op were the set-up's memory peak).  The extended positions are
+    formed outside the jit, op by op as before (a fused multiply-add could
+    move a ghost across a cell boundary and reorder the list)."""
+    from .sph.neighbours import build_contact_list
+    from .time.step import contact_search_radius
+
+    xe = _ghosts.extended_positions(geom.X + state.u, geom)
+    r, _ = contact_search_radius(geom, static)
+    build = jax.jit(build_contact_list, static_argnums=(1,),
+                    static_argnames=("capacity", "cell_capacity", "table_size"))
+    return build(xe, static.n, geom.nbr, geom.mask, r, capacity=capacity or static.contact_capacity,
+                 cell_capacity=static.cell_capacity, table_size=static.hash_size)
+
+
+def _reference_correction(geom, correction, dtype):
+    """``L0`` and ``gt0 = L0 g`` of the intact reference bonds, in row chunks
+    (the per-row einsums of :mod:`jaxsph.solvers.tlsph` on slices)."""
+    from types import SimpleNamespace
+
+    n, K, d = geom.grad0.shape
+    L0 = np.empty((n, d, d), dtype)
+    gt0 = np.empty((n, K, d), dtype)
+    step = max(1, _ROW_CHUNK // max(K, 1))
+    for a in range(0, n, step):
+        rows = slice(a, min(n, a + step))
+        part = SimpleNamespace(V0=geom.V0, nbr=geom.nbr[rows], dX=geom.dX[rows], grad0=geom.grad0[rows])
+        L = _tl.correction_matrix(part, geom.mask[rows].astype(dtype), correction)
+        L0[rows] = np.asarray(L)
+        gt0[rows] = np.asarray(_tl.corrected_gradient(part, L))
+    return {"L0": jnp.asarray(L0), "gt0": jnp.asarray(gt0)}
 
 
 def _boundary_arrays(n, dim, velocity_bcs, walls):
