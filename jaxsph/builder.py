@@ -175,11 +175,13 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
+    K, n_bonds = table.K, int(table.mask.sum())
+    del table, bond  # the numpy copies (set-up memory: the geometry holds them now)
     # reference correction (used as is while no bond can break)
     geom = dataclasses.replace(geom, **_reference_correction(geom, numerics.correction, dtype))
     params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
                     contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
-    state, v0 = _initial_state(bodies, slices, materials, n, dim, table.K, dtype)
+    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype)
     static = Static(
         dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=numerics.correction,
         contact=particle_contact, contact_capacity=8, cell_capacity=_cell_capacity(se, numerics.contact_skin, dim),
@@ -187,15 +189,15 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
     )
     # measure the contact-list occupancy at t = 0 and allocate with margin (max_count is the
-    # count before capping, so a probe of capacity 1 measures it; jitted: no [N, M, d] temporaries)
+    # count before capping, so a probe of capacity 1 measures it)
     probe = _initial_contact_list(state, geom, static, capacity=1)
     cap = int(probe.max_count) + max(8, int(0.5 * int(probe.max_count)))
     static = dataclasses.replace(static, contact_capacity=cap)
     carry = Carry(state=state, clist=_initial_contact_list(state, geom, static), errors=Errors.none(dtype),
                   step=jnp.asarray(0, jnp.int32))
     meta = {
-        "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": int(table.mask[:, :].sum()),
-        "bond_slots": table.K, "dt_us": float(dt), "dim": dim, "kernel": numerics.kernel,
+        "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": n_bonds,
+        "bond_slots": K, "dt_us": float(dt), "dim": dim, "kernel": numerics.kernel,
         "h_factor": numerics.h_factor, "symmetry_planes": tuple(symmetry_planes),
         "bodies": [{"name": b.name, "n": len(b.X), "slice": s_[:2]} for b, s_ in zip(bodies, slices)],
         "contact_capacity": cap, "dtype": jnp.dtype(dtype).name,
@@ -322,20 +324,17 @@ def _strength_scale(table, n, scatter, seed):
 
 
 def _initial_contact_list(state, geom, static, capacity=None):
-    """:func:`jaxsph.time.step.initial_contact_list` with the search jitted
-    (XLA fuses the ``[N, 3^d × cell_capacity]`` candidate gathers, which
-    op-by-op were the set-up's memory peak).  The extended positions are
-    formed outside the jit, op by op as before (a fused multiply-add could
-    move a ghost across a cell boundary and reorder the list)."""
-    from .sph.neighbours import build_contact_list
+    """:func:`jaxsph.time.step.initial_contact_list`, rows in chunks
+    (:func:`jaxsph.sph.neighbours.build_contact_list_chunked`: the same list
+    without the ``[N, 3^d × cell_capacity]`` candidate arrays of all rows)."""
+    from .sph.neighbours import build_contact_list_chunked
     from .time.step import contact_search_radius
 
     xe = _ghosts.extended_positions(geom.X + state.u, geom)
     r, _ = contact_search_radius(geom, static)
-    build = jax.jit(build_contact_list, static_argnums=(1,),
-                    static_argnames=("capacity", "cell_capacity", "table_size"))
-    return build(xe, static.n, geom.nbr, geom.mask, r, capacity=capacity or static.contact_capacity,
-                 cell_capacity=static.cell_capacity, table_size=static.hash_size)
+    return build_contact_list_chunked(xe, static.n, geom.nbr, geom.mask, r,
+                                      capacity=capacity or static.contact_capacity,
+                                      cell_capacity=static.cell_capacity, table_size=static.hash_size)
 
 
 def _reference_correction(geom, correction, dtype):

@@ -31,6 +31,51 @@ def test_bonds_equal_brute_force(dim):
             assert t.nbr[t.partner_row[i, k], t.partner_slot[i, k]] == i
 
 
+def _random_with_ghosts(dim, seed, planes):
+    rng = np.random.default_rng(seed)
+    dx = 0.1
+    X = builder.lattice_block([0.0] * dim, [0.6] * dim, dx, dim)
+    X = np.abs(X + rng.normal(0, 0.02, X.shape))
+    h = 1.3 * dx * (1 + 0.2 * rng.random(len(X)))
+    body = (X[:, 0] > 0.3).astype(int)  # two bodies: no bonds across x = 0.3
+    g = ghosts.make_ghosts(X, tuple(ghosts.SymmetryPlane(a, 0.0) for a in planes), band=2.0 * h.max() * 1.0001)
+    return X, h, body, g
+
+
+@pytest.mark.parametrize("dim,planes", [(1, ()), (1, (0,)), (2, (1,)), (2, (0, 1)), (3, (2,)), (3, (0, 1, 2))])
+def test_bonds_equal_brute_force_with_ghosts(dim, planes):
+    """Random sets (two bodies, scattered h) with and without mirror ghosts:
+    the bond set is the all-pairs one over the extended particles, and each
+    row lists its partners in ascending extended index."""
+    X, h, body, g = _random_with_ghosts(dim, 7 * dim + len(planes), planes)
+    t = bonds.build_bonds(X, h, body, 2.0, g)
+    got = {(i, int(j)) for i in range(len(X)) for j, m in zip(t.nbr[i], t.mask[i]) if m}
+    assert got == bonds.brute_force_bonds(X, h, body, 2.0, g)
+    for i in range(len(X)):
+        row = t.nbr[i][t.mask[i]]
+        assert np.all(np.diff(row) > 0) and np.all(t.mask[i][: len(row)])
+        assert np.all(t.nbr[i][~t.mask[i]] == i)  # padding points at i
+
+
+@pytest.mark.parametrize("dim,planes", [(2, (0, 1)), (3, (0, 1, 2)), (3, ())])
+def test_partner_copy_invariant(dim, planes):
+    """Bond ``(i, e = (s, R))`` has its partner copy in row ``s`` at
+    ``(i, R⁻¹)``: the copy points at a copy of ``i``, its vector is
+    ``-R dX``, and the partner of the partner is the bond itself."""
+    X, h, body, g = _random_with_ghosts(dim, 3 + dim, planes)
+    t = bonds.build_bonds(X, h, body, 2.0, g)
+    n = len(X)
+    src_e = np.concatenate([np.arange(n), g.src])
+    sign_e = np.concatenate([np.ones((n, dim)), g.sign])
+    i, k = np.nonzero(t.mask)
+    e = t.nbr[i, k]
+    r, s = t.partner_row[i, k], t.partner_slot[i, k]
+    assert np.all(r == src_e[e]) and np.all(t.mask[r, s])
+    assert np.all(src_e[t.nbr[r, s]] == i)
+    np.testing.assert_allclose(t.dX[r, s], -sign_e[e] * t.dX[i, k], atol=1e-12)
+    assert np.all(t.partner_row[r, s] == i) and np.all(t.partner_slot[r, s] == k)
+
+
 def test_ghost_partners_are_mirror_bonds():
     dx = 0.1
     X = builder.lattice_block([0, 0], [0.6, 0.6], dx, 2)

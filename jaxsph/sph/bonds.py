@@ -204,12 +204,18 @@ def _bond_vectors(X, Xe, nbr, mask):
     return dX
 
 
-def brute_force_bonds(X, h, body, kappa):
-    """All-pairs reference bond set ``{(i, j)}`` (for tests)."""
+def brute_force_bonds(X, h, body, kappa, ghosts: GhostSet | None = None):
+    """All-pairs reference bond set ``{(i, e)}`` (for tests): ``i`` real,
+    ``e`` an index into the extended arrays ``[real ; ghosts]``."""
     X = np.asarray(X, float)
+    if ghosts is None:
+        ghosts = no_ghosts(X.shape[1])
+    Xe = np.concatenate([X, ghosts.X])
+    he = np.concatenate([h, np.asarray(h)[ghosts.src]])
+    be = np.concatenate([body, np.asarray(body)[ghosts.src]])
     out = set()
     for i in range(len(X)):
-        for j in range(len(X)):
-            if i != j and body[i] == body[j] and np.linalg.norm(X[i] - X[j]) < kappa * 0.5 * (h[i] + h[j]):
+        for j in range(len(Xe)):
+            if i != j and be[i] == be[j] and np.linalg.norm(Xe[j] - X[i]) < kappa * 0.5 * (h[i] + he[j]):
                 out.add((i, j))
     return out

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["ContactList", "build_contact_list", "needs_rebuild"]
+__all__ = ["ContactList", "build_contact_list", "build_contact_list_chunked", "needs_rebuild"]
 
 _PRIMES = (73856093, 19349663, 83492791)
 
@@ -61,49 +61,56 @@ def _hash(cells, table_size):
     return (h % jnp.uint32(table_size)).astype(jnp.int32)
 
 
-def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
-                       prev: ContactList | None = None):
-    """Build the list for real particles ``0..n_real-1`` against all of
-    ``x_ext [Ne, d]``.  ``r_search`` is a Python/array scalar (cm)."""
-    ne, d = x_ext.shape
-    cell = r_search
-    cells = jnp.floor(x_ext / cell).astype(jnp.int32)
+def _buckets(x_ext, r_search, table_size):
+    """Cells, hash-sorted particle order and sorted hashes of all extended particles."""
+    cells = jnp.floor(x_ext / r_search).astype(jnp.int32)
     h = _hash(cells, table_size)
     order = jnp.argsort(h)
-    hs = h[order]
+    return cells, order, h[order]
+
+
+def _rows(x_ext, rows, cells, order, hs, nbr, mask, r_search, capacity, cell_capacity, table_size):
+    """The list of the real particles ``rows`` (an ``arange``): ``(idx, valid,
+    slot, count, bucket_over)``; each row depends on its own data only."""
+    ne, d = x_ext.shape
+    nr = rows.shape[0]
     offsets = jnp.array(list(itertools.product((-1, 0, 1), repeat=d)), jnp.int32)  # [M, d]
-    nc = cells[:n_real, None, :] + offsets[None]  # [N, M, d]
-    hn = _hash(nc, table_size)  # [N, M]
+    nc = cells[rows][:, None, :] + offsets[None]  # [n, M, d]
+    hn = _hash(nc, table_size)  # [n, M]
     # Skip a bucket already visited by an earlier offset (hash collisions).
     m = offsets.shape[0]
     earlier = jnp.tril(jnp.ones((m, m), bool), -1)
     dup = jnp.any((hn[:, :, None] == hn[:, None, :]) & earlier[None], axis=-1)
-    start = jnp.searchsorted(hs, hn, side="left")  # [N, M]
+    start = jnp.searchsorted(hs, hn, side="left")  # [n, M]
     k = jnp.arange(cell_capacity, dtype=start.dtype)
-    pos = start[..., None] + k  # [N, M, cap]
+    pos = start[..., None] + k  # [n, M, cap]
     posc = jnp.clip(pos, 0, ne - 1)
     in_bucket = (pos < ne) & (hs[posc] == hn[..., None]) & ~dup[..., None]
     # bucket overflow: the entry after the last slot still belongs to the bucket
     after = jnp.clip(start + cell_capacity, 0, ne - 1)
     bucket_over = jnp.any((start + cell_capacity < ne) & (hs[after] == hn) & ~dup)
-    cand = order[posc].reshape(n_real, -1)
-    ok = in_bucket.reshape(n_real, -1)
-    i = jnp.arange(n_real)
-    r = jnp.linalg.norm(x_ext[cand] - x_ext[:n_real, None, :], axis=-1)
+    cand = order[posc].reshape(nr, -1)
+    ok = in_bucket.reshape(nr, -1)
+    i = rows
+    r = jnp.linalg.norm(x_ext[cand] - x_ext[rows][:, None, :], axis=-1)
     ok = ok & (cand != i[:, None]) & (r < r_search)
     count = ok.sum(axis=1)
     # compact valid entries to the front by a prefix sum and a scatter (O(M);
     # a sort of the M = 3^d × cell_capacity candidates dominated rebuilds)
     pos = jnp.cumsum(ok, axis=1) - 1
     col = jnp.where(ok & (pos < capacity), pos, capacity)  # column `capacity` is a dump
-    rows = jnp.broadcast_to(i[:, None], col.shape)
-    idx = jnp.broadcast_to(i[:, None], (n_real, capacity + 1)).at[rows, col].set(cand)[:, :capacity]
-    valid = jnp.zeros((n_real, capacity + 1), bool).at[rows, col].set(ok)[:, :capacity]
+    ri = jnp.broadcast_to(jnp.arange(nr)[:, None], col.shape)
+    idx = jnp.broadcast_to(i[:, None], (nr, capacity + 1)).at[ri, col].set(cand)[:, :capacity]
+    valid = jnp.zeros((nr, capacity + 1), bool).at[ri, col].set(ok)[:, :capacity]
     idx = jnp.where(valid, idx, i[:, None])
     # bond slot joining (i, idx) or -1
     eq = (idx[:, :, None] == nbr[:, None, :].astype(idx.dtype)) & mask[:, None, :]
     slot = jnp.where(jnp.any(eq, -1), jnp.argmax(eq, -1), -1)
     slot = jnp.where(valid, slot, -1)
+    return idx, valid, slot, count, bucket_over
+
+
+def _finish(x_ext, idx, valid, slot, count, bucket_over, capacity, prev):
     overflow = (jnp.max(count) > capacity) | bucket_over
     max_count = jnp.max(count)
     n_builds = jnp.asarray(1, jnp.int32)
@@ -113,6 +120,38 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
         n_builds = prev.n_builds + 1
     return ContactList(idx=idx, valid=valid, slot=slot, x_build=x_ext, overflow=overflow,
                        max_count=max_count, n_builds=n_builds)
+
+
+def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
+                       prev: ContactList | None = None):
+    """Build the list for real particles ``0..n_real-1`` against all of
+    ``x_ext [Ne, d]``.  ``r_search`` is a Python/array scalar (cm)."""
+    cells, order, hs = _buckets(x_ext, r_search, table_size)
+    out = _rows(x_ext, jnp.arange(n_real), cells, order, hs, nbr, mask, r_search, capacity, cell_capacity,
+                table_size)
+    return _finish(x_ext, *out, capacity, prev)
+
+
+def build_contact_list_chunked(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
+                               rows_per_chunk=1 << 14):
+    """:func:`build_contact_list` (same lists), rows in jitted chunks: the
+    ``[N, 3^d × cell_capacity]`` candidate arrays only ever exist for one
+    chunk (for the set-up of large bodies).  The cells are found op by op
+    outside ``jit``, as :func:`jaxsph.time.step.initial_contact_list` does
+    (inside, XLA may round ``x / r`` differently at cell boundaries)."""
+    cells, order, hs = _buckets(x_ext, r_search, table_size)
+    rows_fn = jax.jit(_rows, static_argnums=(8, 9, 10))
+    parts = []
+    for a in range(0, n_real, rows_per_chunk):
+        rows = jnp.arange(a, min(n_real, a + rows_per_chunk))
+        parts.append([np.asarray(v) for v in rows_fn(x_ext, rows, cells, order, hs, nbr[a:a + len(rows)],
+                                                    mask[a:a + len(rows)], r_search, capacity, cell_capacity,
+                                                    table_size)])
+    if not parts:
+        return build_contact_list(x_ext, n_real, nbr, mask, r_search, capacity=capacity,
+                                  cell_capacity=cell_capacity, table_size=table_size)
+    idx, valid, slot, count = (jnp.asarray(np.concatenate([p[k] for p in parts])) for k in range(4))
+    return _finish(x_ext, idx, valid, slot, count, jnp.asarray(any(bool(p[4]) for p in parts)), capacity, None)
 
 
 def needs_rebuild(x_ext, clist: ContactList, skin):
