@@ -3,7 +3,8 @@ the 3-D copper block of ``benchmarks/throughput.py`` (cubic lattice, spacing
 0.05 cm, h = 1.3 ℓ, contact on), one fresh subprocess per configuration.
 
 Prints one Markdown table: particles, bonds, bond slots ``K``, set-up
-seconds (of which ``build_bonds``), peak RSS (``ru_maxrss`` of the
+seconds (wall; CPU = user + system of the process, less sensitive to a
+loaded machine; of the wall time, ``build_bonds``), peak RSS (``ru_maxrss`` of the
 configuration's own process, which includes the ~0.3 GB of the imported
 libraries), the bytes of the state (``carry``) and of the geometry, and the
 ratio peak RSS / (carry + geometry).
@@ -54,31 +55,32 @@ def run_one(n_target: int, dtype_name: str, planes: int = 0) -> dict:
 
     bonds.build_bonds = timed
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    t0 = time.perf_counter()
+    cpu = lambda: sum(resource.getrusage(resource.RUSAGE_SELF)[:2])  # noqa: E731  user + system s
+    c0, t0 = cpu(), time.perf_counter()
     sim = builder.assemble([builder.Body("cu", X, SPACING, 0, (0.0, 0.0, 0.0))], (cu,), dim=3, dtype=dtype,
                            gauges=[], symmetry_planes=sym)
     jax.block_until_ready((sim.carry, sim.geom))
-    setup_s = time.perf_counter() - t0
+    setup_s, cpu_s = time.perf_counter() - t0, cpu() - c0
     nbytes = lambda t: int(sum(getattr(x, "nbytes", 0) for x in jax.tree_util.tree_leaves(t)))  # noqa: E731
     return {"N": int(sim.meta["n_particles"]), "ghosts": int(sim.meta["n_ghosts"]), "dtype": dtype_name,
-            "bonds": int(sim.meta["n_bonds"]), "K": int(sim.meta["bond_slots"]), "setup_s": setup_s,
+            "bonds": int(sim.meta["n_bonds"]), "K": int(sim.meta["bond_slots"]), "setup_s": setup_s, "cpu_s": cpu_s,
             "bonds_s": t_bonds[0], "rss_before_MB": rss0,
             "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "carry_MB": nbytes(sim.carry) / 1e6, "geom_MB": nbytes(sim.geom) / 1e6}
 
 
 def markdown(rows: list) -> str:
-    head = ["N", "ghosts", "dtype", "bonds", "K", "set-up s", "build_bonds s", "peak RSS MB", "carry MB",
+    head = ["N", "ghosts", "dtype", "bonds", "K", "set-up s", "CPU s", "build_bonds s", "peak RSS MB", "carry MB",
             "geom MB", "RSS / state"]
     out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" if h == "dtype" else "---:" for h in head) + "|"]
     for r in rows:
         if "error" in r:
-            out.append(f"| {r['N']} | – | {r['dtype']} | " + " | ".join(["–"] * 7) + f" | failed: {r['error']} |")
+            out.append(f"| {r['N']} | – | {r['dtype']} | " + " | ".join(["–"] * 8) + f" | failed: {r['error']} |")
             continue
         state = r["carry_MB"] + r["geom_MB"]
         out.append(f"| {r['N']} | {r['ghosts']} | {r['dtype']} | {r['bonds']} | {r['K']} | {r['setup_s']:.1f} | "
-                   f"{r['bonds_s']:.1f} | {r['peak_rss_MB']:.0f} | {r['carry_MB']:.0f} | {r['geom_MB']:.0f} | "
-                   f"{r['peak_rss_MB'] / state:.2f} |")
+                   f"{r.get('cpu_s', float('nan')):.1f} | {r['bonds_s']:.1f} | {r['peak_rss_MB']:.0f} | "
+                   f"{r['carry_MB']:.0f} | {r['geom_MB']:.0f} | {r['peak_rss_MB'] / state:.2f} |")
     return "\n".join(out)
 
 

@@ -4,7 +4,7 @@ For every (N, dtype) configuration, in a fresh subprocess (so the peak RSS is
 per configuration), this script
 
 1. builds a cubic lattice of ``side**3 ≈ N`` particles (spacing 0.05 cm) with
-   :func:`jaxsph.builder.assemble` (one body, no gauges, contact enabled),
+   :func:`jaxsph.builder.assemble` (one body, no gauges, contact enabled unless ``--contact off``),
 2. gives it a small deforming velocity field (a converging ramp along x of
    ±30.4 m/s at the faces, a shear ramp along y, and 1 % random noise),
 3. times a first :func:`jaxsph.time.step.advance` call (compile + run) and a
@@ -21,6 +21,7 @@ Usage::
     .venv/bin/python benchmarks/throughput.py                      # defaults
     .venv/bin/python benchmarks/throughput.py --sizes 1000,10000 --steps 50 --dtypes float32
     .venv/bin/python benchmarks/throughput.py --one 1000 float64 --steps 20   # one config, JSON line
+    .venv/bin/python benchmarks/throughput.py --contact off --damage cochran-banner
 
 ``--steps`` is one integer for every size or a comma list, one per size
 (default ``100,50,20`` for the default sizes ``1000,10000,100000``).
@@ -63,7 +64,8 @@ def _damage_model(damage, dtype):
     return registry.damage_from(damage, dtype=dtype, spall_strength=10.0, d_crit=0.007)
 
 
-def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: str = "none") -> dict:
+def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: str = "none",
+            contact: bool = True) -> dict:
     import dataclasses
 
     import equinox as eqx
@@ -84,7 +86,8 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
 
     t0 = time.perf_counter()
     sim = builder.assemble([builder.Body("cu", X, SPACING, 0, (0.0, 0.0, 0.0))], (cu,),
-                           dim=3, dtype=dtype, gauges=[], damage=_damage_model(damage, dtype))
+                           dim=3, dtype=dtype, gauges=[], damage=_damage_model(damage, dtype),
+                           particle_contact=contact)
     jax.block_until_ready(sim.carry)
     build_s = time.perf_counter() - t0
     rss_build = _rss_mb()
@@ -130,7 +133,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
     nb = int(sim.meta["n_bonds"])
     err = c2.errors
     return {
-        "N": n, "side": side, "dtype": dtype_name, "damage": damage, "bonds": nb, "K": int(sim.meta["bond_slots"]),
+        "N": n, "side": side, "dtype": dtype_name, "damage": damage, "contact": contact, "bonds": nb, "K": int(sim.meta["bond_slots"]),
         "contact_capacity": int(sim.static.contact_capacity), "cell_capacity": int(sim.static.cell_capacity),
         "reallocs": reallocs, "steps": steps,
         "build_s": build_s, "first_s": first_s, "steady_s": steady_s,
@@ -190,12 +193,13 @@ def main(argv=None) -> int:
     p.add_argument("--one", nargs=2, metavar=("N", "DTYPE"), help="run one configuration, print a JSON line")
     p.add_argument("--json", default=None, help="also write the rows as JSON to this file")
     p.add_argument("--damage", default="none", help="bond damage law (cost of the damage step; default none)")
+    p.add_argument("--contact", choices=("on", "off"), default="on", help="particle contact search (default on)")
     p.add_argument("--timeout", type=float, default=1800.0, help="per-configuration timeout (s)")
     a = p.parse_args(argv)
 
     if a.one:
         steps = int(a.steps) if a.steps else 20
-        row = run_one(int(a.one[0]), a.one[1], steps, damage=a.damage)
+        row = run_one(int(a.one[0]), a.one[1], steps, damage=a.damage, contact=a.contact == "on")
         print(MARK + json.dumps(row), flush=True)
         return 0
 
@@ -219,7 +223,7 @@ def main(argv=None) -> int:
     for dt in dtypes:
         for n, s in zip(sizes, steps):
             cmd = [sys.executable, os.path.abspath(__file__), "--one", str(n), dt, "--steps", str(s),
-                   "--damage", a.damage]
+                   "--damage", a.damage, "--contact", a.contact]
             print(f"# running N≈{n} {dt} steps={s} ...", file=sys.stderr, flush=True)
             try:
                 pr = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout)
@@ -241,7 +245,7 @@ def main(argv=None) -> int:
     import jax
 
     backend = next((r["backend"] for r in rows if "backend" in r), "?")
-    print(f"jaxsph throughput — 3-D OFHC Cu block, spacing {SPACING} cm, cubic kernel, h = 1.3 ℓ, contact on; "
+    print(f"jaxsph throughput — 3-D OFHC Cu block, spacing {SPACING} cm, cubic kernel, h = 1.3 ℓ, contact {a.contact}; "
           f"jax {jax.__version__}, backend {backend}, {os.cpu_count()} CPU cores, {platform.processor() or platform.machine()}; "
           f"total {time.perf_counter() - t_all:.0f} s\n")
     print(markdown(rows))
