@@ -92,6 +92,14 @@ def plot(series: dict, path: str) -> None:
     plt.close(fig)
 
 
+def _save(series: dict, out: str) -> None:
+    """Write ``out.png`` and ``out.json`` (slopes and rows) for what has run."""
+    slopes = {f"{dt}/{dm}": fit_slope(rows) for (dt, dm), rows in series.items()}
+    plot(series, out + ".png")
+    with open(out + ".json", "w") as fh:
+        json.dump({"slopes": slopes, "rows": [r for rows in series.values() for r in rows]}, fh, indent=1)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", default="1e3,1e4,1e5,1e6", help="comma list of particle counts")
@@ -111,6 +119,7 @@ def main(argv=None) -> int:
                 steps = int(a.steps) if a.steps else default_steps(n)
                 print(f"# N≈{n} {dtype} damage={damage} steps={steps} ...", file=sys.stderr, flush=True)
                 rows.append(run_config(n, dtype, damage, steps, a.timeout))
+                _save(series, a.out)  # after every configuration: a cut run keeps what it measured
                 r = rows[-1]
                 print("#   " + (r["error"] if "error" in r else
                                 f"s/step={r['s_per_step']:.4g} build={r['build_s']:.1f}s rss={r['peak_rss_MB']:.0f}MB"),
@@ -127,9 +136,7 @@ def main(argv=None) -> int:
     slopes = {f"{dt}/{dm}": fit_slope(rows) for (dt, dm), rows in series.items()}
     print("\nlog-log slopes of s/step against N (target 1.0 ± 0.1): "
           + ", ".join(f"{k} {v:.3f}" for k, v in slopes.items()))
-    plot(series, a.out + ".png")
-    with open(a.out + ".json", "w") as fh:
-        json.dump({"slopes": slopes, "rows": [r for rows in series.values() for r in rows]}, fh, indent=1)
+    _save(series, a.out)
     return 0 if all("error" not in r for rows in series.values() for r in rows) else 1
 
 

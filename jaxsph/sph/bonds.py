@@ -82,9 +82,9 @@ def _directed_pairs(X, Xe, h, he, body, be, kappa):
 
 
 def _transform_ids(d, ghosts, scale):
-    """Integer id of each extended particle's transform (0 = identity for real
-    particles) and the id of each transform's inverse (``-1`` if no ghost
-    carries it).  A transform is ``X -> sign * X + offset``; its inverse is
+    """``(tid, inv, ident)``: the transform id of the identity followed by
+    each ghost's (``tid [1 + G]``), the id of each transform's inverse
+    (``inv``; ``-1`` if no ghost carries it) and the identity's id.  A transform is ``X -> sign * X + offset``; its inverse is
     ``X -> sign * X - sign * offset``; offsets compare after rounding to
     ``scale``."""
     def key(sign, off):
