@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import sys
 
+import equinox as eqx
 import h5py
 import numpy as np
 
@@ -63,17 +64,27 @@ def _datasets(grp, items):
         ds.attrs["units"] = unit
 
 
-def _stress_tensor(st, sim):
+def _stress_tensor(sig_dd, sig_out, sim):
     """``[N, 3, 3]`` Cauchy stress (internal units, tension positive, q
-    included); in 1-D/2-D the out-of-plane normal components are those of
-    the uniaxial / plane-strain state (the gauge table's ``stress_zz``)."""
+    included) from the in-plane tensor ``sig_dd [N, d, d]`` and the
+    out-of-plane normal components ``sig_out [N, 3 - d]`` (in 1-D/2-D those of
+    the uniaxial / plane-strain state, the gauge table's ``stress_zz``)."""
     d = sim.static.dim
     sig = np.zeros((sim.static.n, 3, 3))
-    sig[:, :d, :d] = np.asarray(st.cauchy(with_q=True))
+    sig[:, :d, :d] = np.asarray(sig_dd)
     for a in range(d, 3):
-        sig[:, a, a] = -np.asarray(particle_field(f"stress_{'xyz'[a]}{'xyz'[a]}", st, sim.geom, sim.params,
-                                                  sim.static))
+        sig[:, a, a] = np.asarray(sig_out[a - d])
     return sig
+
+
+@eqx.filter_jit
+def _snapshot_fields(st, geom, params, static):
+    """The snapshot's particle fields (internal units) in one compiled call
+    (op by op, every snapshot field compiled its own small programs)."""
+    values = {name: particle_field(name, st, geom, params, static) for name in SNAPSHOT_FIELDS}
+    out = tuple(-particle_field(f"stress_{'xyz'[a]}{'xyz'[a]}", st, geom, params, static)
+                for a in range(static.dim, 3))
+    return values, st.cauchy(with_q=True), out
 
 
 class RunWriter:
@@ -262,10 +273,11 @@ class RunWriter:
         fields = [("x", x, "cm"), ("v", np.asarray(st.v) * 1e4, "m/s")]
         if d < 3:
             fields.append(("x_xyz", np.pad(x, ((0, 0), (0, 3 - d))), "cm"))
+        values, sig_dd, sig_out = _snapshot_fields(st, sim.geom, sim.params, sim.static)
         for name in SNAPSHOT_FIELDS:
             sc, unit = gauge_units(name)
-            fields.append((name, np.asarray(particle_field(name, st, sim.geom, sim.params, sim.static)) * sc, unit))
-        fields.append(("stress", _stress_tensor(st, sim) * 100.0, "GPa"))
+            fields.append((name, np.asarray(values[name]) * sc, unit))
+        fields.append(("stress", _stress_tensor(sig_dd, sig_out, sim) * 100.0, "GPa"))
         mask = np.asarray(sim.geom.mask)[:n]
         D = np.asarray(st.D)[:n]
         fields.append(("damage_mean", np.where(mask, D, 0.0).sum(1) / np.maximum(mask.sum(1), 1), "1"))
