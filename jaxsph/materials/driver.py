@@ -146,10 +146,14 @@ def _drive(mat, path, rate, strain, steps, T0, isothermal, newton):
     def step(carry, _):
         st, lateral = carry
         if path == "uniaxial-stress":
-            for _ in range(newton):  # σ_yy(d_l) = 0 by Newton (forward-mode slope)
+            def newton_step(_, lateral):  # σ_yy(d_l) = 0 by Newton (forward-mode slope)
                 val, slope = jax.jvp(lambda dl: _lateral_stress(mat, st, rate, dl, dt, isothermal)[0],
                                      (lateral,), (jnp.ones_like(lateral),))
-                lateral = lateral - val / jnp.where(slope == 0, 1.0, slope)
+                return lateral - val / jnp.where(slope == 0, 1.0, slope)
+
+            # a loop with a fixed trip count: the arithmetic of unrolled steps, one traced body
+            # (compile time, issue #10); reverse-differentiable like the scan around it
+            lateral = lax.fori_loop(0, newton, newton_step, lateral)
             new = _lateral_stress(mat, st, rate, lateral, dt, isothermal)[1]
         else:
             new = _update(mat, st, _rate_tensor(path, rate, 0.0, dtype), dt, isothermal)

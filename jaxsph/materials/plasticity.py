@@ -16,6 +16,7 @@ strain) and 2-D (plane strain) the missing components are implied by
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -39,8 +40,7 @@ def radial_return(model: AbstractStrength, s_trial, pt: MaterialPoint, dt):
     y0 = model.flow_stress(pt.with_plastic(eps_p, jnp.zeros_like(eps_p)))
     plastic = seq > y0
 
-    def f(dep):
-        return seq - 3.0 * G * dep - model.flow_stress(pt.with_plastic(eps_p + dep, dep / dt))
+    f = _residual(model, pt, seq, G, dt)
 
     # Newton from 0 kept inside the bracket [lo, hi] of the root that the signs of f give
     # (f(0) > 0 when plastic; f(σ_eq_trial/3G) = -σ_y ≤ 0).  The first step is plain Newton
@@ -52,18 +52,26 @@ def radial_return(model: AbstractStrength, s_trial, pt: MaterialPoint, dt):
     dep = jnp.zeros_like(eps_p)
     lo = dep  # bracket of the root: f(lo) >= 0 >= f(hi), f(σ_eq_trial/3G) = -σ_y <= 0
     hi = jnp.where(plastic, seq, 0.0) / (3.0 * jnp.where(plastic, G, 1.0))
-    for k in range(model.newton_steps):
-        val, slope = jax.jvp(f, (dep,), (jnp.ones_like(dep),))
-        slope = jnp.where(slope < 0, slope, -1.0)
-        new = dep - val / slope
-        if k == 0:  # within [0, hi] for linear hardening: then exactly the Newton step
-            dep = jnp.where(new < hi, jnp.maximum(new, 0.0), 0.1 * hi)
-            continue
-        lo = jnp.where(val >= 0, jnp.maximum(lo, dep), lo)
-        hi = jnp.where(val <= 0, jnp.minimum(hi, dep), hi)
-        fallback = jnp.where(lo > 0, 0.5 * (lo + hi), 0.1 * hi)
-        dep = jnp.where((new > lo) & (new < hi), new, fallback)
+
+    # the first step: within [0, hi] for linear hardening, then exactly the Newton step
+    _, new = _newton(f, dep)
+    dep = jnp.where(new < hi, jnp.maximum(new, 0.0), 0.1 * hi)
+
     if model.newton_steps > 1:
+        # steps 2..n: their iterate is held constant below (only the polishing step carries the
+        # derivative), so they run on stop_gradient inputs, in a loop with a fixed trip count (the
+        # arithmetic of unrolled steps, one traced body instead of n: compile time, issue #10)
+        f_iter = _residual(*_no_grad((model, pt, seq, G, dt)))
+
+        def safeguarded(_, carry):
+            dep, lo, hi = carry
+            val, new = _newton(f_iter, dep)
+            lo = jnp.where(val >= 0, jnp.maximum(lo, dep), lo)
+            hi = jnp.where(val <= 0, jnp.minimum(hi, dep), hi)
+            fallback = jnp.where(lo > 0, 0.5 * (lo + hi), 0.1 * hi)
+            return jnp.where((new > lo) & (new < hi), new, fallback), lo, hi
+
+        dep, lo, hi = jax.lax.fori_loop(1, model.newton_steps, safeguarded, _no_grad((dep, lo, hi)))
         # one more Newton step from the iterate held constant: it polishes the value, and its
         # derivative is the implicit function's of f(Δ; θ) = 0, -∂f/∂θ / ∂f/∂Δ, whatever branch
         # of the safeguard the iterations took; a step that does not reduce |f| (a
@@ -79,3 +87,24 @@ def radial_return(model: AbstractStrength, s_trial, pt: MaterialPoint, dt):
     safe_seq = jnp.where(plastic, seq, 1.0)
     scale = jnp.where(plastic, jnp.clip(y1 / safe_seq, 0.0, 1.0), 1.0)
     return s_trial * scale[..., None, None], eps_p + dep, dep
+
+
+def _residual(model, pt, seq, G, dt):
+    """``f(Δ) = σ_eq_trial - 3GΔ - σ_y(ε_p + Δ, Δ/Δt)``."""
+
+    def f(dep):
+        return seq - 3.0 * G * dep - model.flow_stress(pt.with_plastic(pt.eps_p + dep, dep / dt))
+
+    return f
+
+
+def _newton(f, dep):
+    """``(f(Δ), Δ - f/f')``, a non-negative slope replaced by -1."""
+    val, slope = jax.jvp(f, (dep,), (jnp.ones_like(dep),))
+    slope = jnp.where(slope < 0, slope, -1.0)
+    return val, dep - val / slope
+
+
+def _no_grad(tree):
+    """``tree`` with ``stop_gradient`` on its array leaves."""
+    return jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
