@@ -47,3 +47,19 @@ def panov1d():
 def panov1d_f32():
     """The default 1-D Panov run (no damage) in float32 (``run.dtype``)."""
     return panov_run(1, run__dtype="float32")
+
+
+# Module-scoped runs shared by several tests (CI time, issue #10): under
+# ``pytest -n 2 --dist loadgroup`` (.ci/run) every test that uses one of these
+# goes to the same xdist worker, so the run is computed once instead of once per
+# worker (the default scheduler deals consecutive tests to alternate workers).
+SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mock_holt": "no_damage",
+               "test_fracture": "spall1d", "test_output_xdmf": "panov_dir", "test_damage_switches": "stretched"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else None
+        name = SHARED_RUNS.get(module)
+        if name is not None and name in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group(f"{module}::{name}"))
