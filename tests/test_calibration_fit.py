@@ -98,7 +98,8 @@ def twin(tmp_path_factory):
     generates the trace (Σ = 1.2 GPa, D_crit = 0.007 cm, offset 0.3 µs, 2 ns
     sampling, 2 % noise); the smooth model at 0.1 mm (2× coarser) fits it
     with L-BFGS from Σ = 0.8 GPa, D_crit = 0.012 cm, t_shift = 0 (capped at
-    12 iterations), and a 4 × 4 landscape."""
+    12 iterations), and a 2 × 2 landscape (its corners are the 4 × 4 grid's: the
+    output is tested, not its resolution; CI time, issue #10)."""
     from calibration.make_synthetic import generate
 
     d = tmp_path_factory.mktemp("twin")
@@ -108,7 +109,7 @@ def twin(tmp_path_factory):
     # (optax/_src/transform.py, _precondition_by_lbfgs), which the suite's
     # strict promotion refuses: standard promotion for the fit only
     with jax.numpy_dtype_promotion("standard"):
-        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=4,
+        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=2,
                                 init={"t_shift": 0.0}, log=lambda *a: None)
     return d, out
 
