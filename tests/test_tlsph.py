@@ -153,3 +153,42 @@ def test_regularised_correction_exact_in_bulk_bounded_when_collinear():
     assert np.linalg.norm(L, 2) <= 1.0 / (2 * eps) * (1 + 1e-12)
     # the supported direction is still measured: L_xx M_xx = σ²/(σ² + ε²)
     np.testing.assert_allclose(L[0, 0] * M[0, 0], M[0, 0] ** 2 / (M[0, 0] ** 2 + eps**2), rtol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_partner_gathers_match_tensor_gathers(dim):
+    """The internal force gathers the partner's term ``t`` (``d`` numbers per
+    bond) and the hourglass force the partner's ``δ`` (one): both equal the
+    formulas that gather the partner's ``P L`` or ``F`` (``d²``), symmetry
+    planes (ghost reflections) included, to round-off."""
+    from jaxsph.sph.ghosts import extend_tensor
+
+    sim = _block(dim, planes=True)
+    g = sim.geom
+    n = g.X.shape[0]
+    rng = np.random.default_rng(3)
+    F = jnp.eye(dim) + jnp.asarray(rng.normal(0, 0.05, (n, dim, dim)))
+    P = jnp.asarray(rng.normal(0, 1e-3, (n, dim, dim)))
+    wb = g.mask.astype(F.dtype)
+    x = g.X + jnp.asarray(rng.normal(0, 1e-3, (n, dim)))
+    xe = extended_positions(x, g)
+    E = jnp.asarray(rng.uniform(1.0, 2.0, n))
+    Ee = jnp.concatenate([E, E[g.ghost_src]])
+    # reference formulas: the partner's tensors gathered through the ghost map
+    B = jnp.einsum("nab,nbc->nac", P, g.L0)
+    Be = extend_tensor(B, g)
+    c = wb * g.V0[:n, None] * g.V0[g.nbr]
+    f_ref = jnp.sum(c[..., None] * jnp.einsum("nkab,nkb->nka", B[:, None] + Be[g.nbr], g.grad0), axis=1)
+    Fe = extend_tensor(F, g)
+    xij = xe[g.nbr] - x[:, None]
+    xhat = xij / jnp.sqrt(jnp.where(g.mask, jnp.sum(xij**2, -1), 1.0))[..., None]
+    delta = (jnp.sum((jnp.einsum("nab,nkb->nka", F, g.dX) - xij) * xhat, -1)
+             + jnp.sum((jnp.einsum("nkab,nkb->nka", Fe[g.nbr], g.dX) - xij) * xhat, -1))
+    R2 = jnp.where(g.mask, jnp.sum(g.dX**2, -1), 1.0)
+    ch = 0.5 * 0.7 * wb * g.V0[:n, None] * g.V0[g.nbr] * g.w0 * 0.5 * (E[:, None] + Ee[g.nbr]) / R2
+    h_ref = -jnp.einsum("nk,nka->na", ch * delta, xhat)
+    f = tlsph.internal_force(P, g.L0, g, wb)
+    h = tlsph.hourglass_force(F, xe, x, g, wb, E, Ee, 0.7)
+    assert g.ghost_src.shape[0] > 0
+    np.testing.assert_allclose(np.asarray(f), np.asarray(f_ref), rtol=0, atol=1e-13 * float(jnp.max(jnp.abs(f_ref))))
+    np.testing.assert_allclose(np.asarray(h), np.asarray(h_ref), rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(h_ref))))

@@ -28,8 +28,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..sph.ghosts import extend_tensor
-from ..sph.linalg import det, inv, safe_inverse
+from ..sph.linalg import det, matvec, safe_inverse
 
 __all__ = [
     "conditioning",
@@ -38,6 +37,7 @@ __all__ = [
     "gradient_sum",
     "internal_force",
     "hourglass_force",
+    "partner_values",
     "Hourglass",
 ]
 
@@ -91,14 +91,15 @@ def conditioning(geom, wb):
 
 def corrected_gradient(geom, L):
     """``g̃ [N, K, d] = L_i g_ij``."""
-    return jnp.einsum("nab,nkb->nka", L, geom.grad0)
+    return matvec(L[:, None], geom.grad0)
 
 
 def gradient_sum(field_ext, field, gt, geom, wb):
     """``Σ_j wb V0_j (φ_j - φ_i) ⊗ g̃_ij`` for a vector field ``[N, d]``.
 
     ``field_ext [Ne, d]``, returns ``[N, d, d]``.  Used for ``F - I`` (with
-    displacements) and ``Ḟ`` (with velocities).
+    displacements) and ``Ḟ`` (with velocities).  (Stacking ``u`` and ``v``
+    into one gather and one sum measured slower, 1.3×.)
     """
     dphi = field_ext[geom.nbr] - field[:, None, :]
     V0j = geom.V0[geom.nbr] * wb
@@ -120,13 +121,25 @@ def internal_force(P, L, geom, force_weight):
     B = jnp.einsum("nab,nbc->nac", P, L)  # P_i L_i
     V0i = geom.V0[: B.shape[0]]
     coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
-    t = coef[..., None] * jnp.einsum("nab,nkb->nka", B, geom.grad0)  # [N, K, d]
-    t_partner = t[geom.partner_row, geom.partner_slot] * geom.nbr_sign * geom.mask[..., None].astype(t.dtype)
-    return jnp.sum(t - t_partner, axis=1)
+    t = coef[..., None] * matvec(B[:, None], geom.grad0)  # [N, K, d]
+    t_partner = partner_values(t, geom)
+    if geom.ghost_src.shape[0]:  # the ghost reflection (identity without ghosts)
+        t_partner = t_partner * geom.nbr_sign
+    return jnp.sum(t - jnp.where(geom.mask[..., None], t_partner, 0.0), axis=1)
+
+
+def partner_values(a, geom):
+    """``a[partner_row, partner_slot]``: the value at the bond's other copy,
+    for a per-bond array ``a [N, K, ...]`` (one gather by a flat index; the
+    bond table's indices are in bounds, padding included)."""
+    n, k = geom.partner_row.shape
+    idx_t = geom.partner_row.dtype if n * k < 2**31 else jnp.int64
+    flat = geom.partner_row.astype(idx_t) * k + geom.partner_slot.astype(idx_t)
+    return a.reshape((n * k,) + a.shape[2:]).at[flat].get(mode="promise_in_bounds")
 
 
 def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
-    """Ganzenmüller (2015) hourglass control, as in LAMMPS' TLSPH.
+    """Ganzenmüller (2015) hourglass control, as in LAMMPS' TLSPH (SPEC §2).
 
     For each bond the error of the linear prediction ``ε_i = F_i X_ij - x_ij``
     is projected on the bond, ``δ_i = ε_i·x̂_ij`` (and ``δ_j`` from ``j``'s
@@ -135,18 +148,20 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
     antisymmetric and scaled by bond integrity ``wb`` so that it stops acting
     across cracks.  ``modulus`` is a Young's modulus per particle (Mbar).
     Returns ``[N, d]``.
+
+    ``δ_j`` is the other copy's own ``δ`` (``X_ji = -X_ij``, ``x_ji = -x_ij``,
+    and ``δ`` is unchanged by the ghost reflection), so it is gathered as one
+    number per bond rather than ``F_j`` (``d²``).
     """
-    Fe = extend_tensor(F, geom)
     xij = x_ext[geom.nbr] - x[:, None, :]
     r2 = jnp.sum(xij**2, axis=-1)
     rs = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))  # padding bonds have r = 0
     xhat = xij / rs[..., None]
-    pred_i = jnp.einsum("nab,nkb->nka", F, geom.dX)
-    pred_j = jnp.einsum("nkab,nkb->nka", Fe[geom.nbr], geom.dX)
-    delta = jnp.sum((pred_i - xij) * xhat, -1) + jnp.sum((pred_j - xij) * xhat, -1)
+    delta_i = jnp.sum((matvec(F[:, None], geom.dX) - xij) * xhat, -1)  # [N, K]
+    delta = delta_i + jnp.where(geom.mask, partner_values(delta_i, geom), 0.0)
     R2 = jnp.sum(geom.dX**2, -1)
     R2 = jnp.where(R2 > 0, R2, 1.0)
     Emod = 0.5 * (modulus_i[:, None] + modulus_e[geom.nbr])
     V0i = geom.V0[: x.shape[0]]
     c = 0.5 * alpha * wb * V0i[:, None] * geom.V0[geom.nbr] * geom.w0 * Emod / R2
-    return -jnp.einsum("nk,nka->na", c * delta, xhat)
+    return -jnp.sum((c * delta)[..., None] * xhat, axis=1)

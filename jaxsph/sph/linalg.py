@@ -1,12 +1,19 @@
 """Small dense linear algebra on batches of ``d × d`` matrices (``d <= 3``)
 and the deviatoric helpers of plasticity, in closed form (no LAPACK calls).
+
+A ``d × d`` matrix applied to one vector per bond (``[N, d, d] × [N, K, d]``)
+is :func:`matvec`, a sum of ``d`` column products, not ``einsum``: XLA:CPU
+lowers that batched ``dot_general`` to one small matrix product per
+particle, 2–6× slower than the fused loop of :func:`matvec` (measured on the
+throughput block, issue #14).  Sums *over* bonds stay ``einsum``: there the
+``dot_general`` beats a reduction over the bond axis (4×).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["det", "inv", "safe_inverse", "deviator", "s_double_dot", "von_mises"]
+__all__ = ["det", "inv", "safe_inverse", "matvec", "deviator", "s_double_dot", "von_mises"]
 
 
 def det(M):
@@ -57,6 +64,16 @@ def safe_inverse(M, fallback_tol=1e-3):
     ok = jnp.abs(dM) > fallback_tol * jnp.maximum(scale, 1e-30)
     Msafe = jnp.where(ok[:, None, None], M, eye)
     return jnp.where(ok[:, None, None], inv(Msafe), eye)
+
+
+def matvec(a, v):
+    """``a v`` for ``[..., i, j] × [..., j]``, broadcasting (e.g. ``L_i g_ij``:
+    ``a [N, 1, d, d]``, ``v [N, K, d]``), as a sum of ``d`` column products."""
+    d = v.shape[-1]
+    out = a[..., :, 0] * v[..., 0, None]
+    for j in range(1, d):
+        out = out + a[..., :, j] * v[..., j, None]
+    return out
 
 
 def deviator(a):

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from ..allocator import keep_heap
 from ..output.gauges import gauge_values
 from .step import Carry, step
 
@@ -30,7 +31,6 @@ def momentum(state, geom):
     return jnp.sum(geom.mass[:, None] * state.v, axis=0)
 
 
-@eqx.filter_jit
 def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, gauges_only: bool = False,
             checkpoint: bool = False):
     """Run ``n_outer × n_inner`` steps; record after every ``n_inner`` steps.
@@ -44,7 +44,17 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, g
     memory is ``n_outer`` carries plus one block of ``n_inner``, instead of
     one carry per step.  Under ``jax.grad`` capacities are frozen: the caller
     must check ``carry.clist.overflow``.
+
+    The first call sets the allocator to keep freed buffers
+    (:func:`jaxsph.allocator.keep_heap`).
     """
+    keep_heap()
+    return _advance(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint)
+
+
+@eqx.filter_jit
+def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
+    """The jitted body of :func:`advance`."""
 
     def inner(c, _):
         return step(c, params, geom, static)

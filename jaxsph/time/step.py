@@ -120,9 +120,7 @@ def forces(st, bw, clist, params, geom, static):
     if static.contact:
         clist = _rebuilt_contact_list(xe, clist, geom, static)
         active = _contact.active_pairs(clist, bw.broken | ~geom.mask, st.D if params.damage.contact_damage else None)
-        rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
-        fs, fd, pe_c = _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
-                                              params.damage.smooth_width, rest=rest)
+        fs, fd, pe_c = _contact_forces(st, xe, clist, active, params, geom, dim)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     fs, fd, pe_w = wall_force(x, st.v, geom, params.contact, dim)
     f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
@@ -131,6 +129,21 @@ def forces(st, bw, clist, params, geom, static):
     f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
     total = fint + f_spring + f_damp + f_hg
     return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0), clist
+
+
+def _contact_forces(st, xe, clist, active, params, geom, dim):
+    """Particle contact (SPEC §6) where some listed pair is active; exactly
+    zero force and potential otherwise (every listed pair held by an intact
+    bond, as in one undamaged body), without the pair loop."""
+    def on(_):
+        rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
+        return _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
+                                      params.damage.smooth_width, rest=rest)
+
+    def off(_):
+        z = jnp.zeros_like(st.u)
+        return z, z, jnp.zeros((), st.u.dtype)
+    return lax.cond(jnp.any(active > 0), on, off, None)
 
 
 def _rebuilt_contact_list(xe, clist, geom, static):

@@ -1,0 +1,46 @@
+"""Keep freed XLA:CPU buffers in the process heap (issue #14, *A fast step*).
+
+XLA:CPU allocates every intermediate of a jitted call with ``malloc``.
+glibc serves a request above its mmap threshold (at most 32 MB) with a fresh
+``mmap`` and returns it to the kernel on ``free``, so each step of a large
+body page-faults and zeroes all of its bond arrays again (``[N, K]`` float64
+is 58 MB for the 97k-particle throughput block): measured 3× the time of an
+elementwise pass over a ``[27000, 80, 3]`` float64 array, and the reason
+float32 was no faster than float64.  :func:`keep_heap` tells glibc to serve
+large blocks from the heap and not to trim it, so the second step reuses
+the first step's pages.  The cost: the process keeps its peak heap (RSS does
+not shrink after a large run).
+
+Process-wide, like ``jax_enable_x64``, so it is done where a run starts
+(:func:`jaxsph.time.scan.advance`), not at import; a no-op off glibc, or with
+``JAXSPH_MALLOC=system`` in the environment.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+__all__ = ["keep_heap"]
+
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
+_done = False
+
+
+def keep_heap() -> bool:
+    """Serve large allocations from the heap and never trim it (once per
+    process).  Returns whether the setting is in force."""
+    global _done
+    if _done or os.environ.get("JAXSPH_MALLOC", "") == "system":
+        return _done
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (macOS, musl without mallopt)
+        return False
+    ok = mallopt(_M_MMAP_MAX, 0) == 1  # no mmap'd blocks: large ones come from the heap too
+    ok &= mallopt(_M_TRIM_THRESHOLD, 1 << 40) == 1  # freed heap stays mapped for the next step
+    ok &= mallopt(_M_TOP_PAD, 64 << 20) == 1  # grow the heap in 64 MB steps
+    _done = bool(ok)
+    return _done
