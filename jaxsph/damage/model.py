@@ -33,6 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..solvers.tlsph import partner_values
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
 from .area import AbstractArea, NormalisedArea
 from .base import AbstractDamage, BondWeights, broken, lost_particles
@@ -136,7 +137,7 @@ class BondDamage(AbstractDamage):
         D = jnp.clip(D, 0.0, 1.0) * fm
         D = self.breaking.apply(D, geom, nvec)
         # both copies of a bond end the step equal (max over the pair)
-        pair = lambda a: jnp.maximum(a, a[geom.partner_row, geom.partner_slot]) * fm  # noqa: E731
+        pair = lambda a: jnp.maximum(a, partner_values(a, geom)) * fm  # noqa: E731
         D = pair(D)
         l_touch = jnp.where((D > 0) & ~jnp.isfinite(st.l_touch) & mask, l, st.l_touch)
         return D, pair(flag), pair(S), l_touch
