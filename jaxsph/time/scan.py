@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from ..allocator import keep_heap
 from ..output.gauges import gauge_values
 from .step import Carry, step
 
@@ -32,7 +33,6 @@ def momentum(state, geom):
     return jnp.sum(geom.mass[:, None] * state.v, axis=0)
 
 
-@eqx.filter_jit
 def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, gauges_only: bool = False,
             checkpoint: bool = False):
     """Run ``n_outer × n_inner`` steps; record after every ``n_inner`` steps.
@@ -49,7 +49,17 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, g
     block are unrolled (up to :data:`UNROLL_MAX`): the block's backward pass
     then has no inner loop over stacked residuals (1-D Panov: gradient /
     forward CPU time 8.2 -> 5.5, ``benchmarks/grad_memory.py``).
+
+    The first call sets the allocator to keep freed buffers
+    (:func:`jaxsph.allocator.keep_heap`).
     """
+    keep_heap()
+    return _advance(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint)
+
+
+@eqx.filter_jit
+def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
+    """The jitted body of :func:`advance`."""
 
     def inner(c, _):
         return step(c, params, geom, static)
