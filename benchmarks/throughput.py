@@ -79,6 +79,8 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
     from jaxsph.time.step import initial_contact_list
 
     dtype = {"float32": jnp.float32, "float64": jnp.float64}[dtype_name]
+    if dtype_name == "float64":  # before the material is made (else its constants are rounded to float32)
+        jax.config.update("jax_enable_x64", True)
     side = max(2, int(round(n_target ** (1.0 / 3.0))))
     L = side * SPACING
     X = builder.lattice_block([0.0, 0.0, 0.0], [L, L, L], SPACING, 3)
