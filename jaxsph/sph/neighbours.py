@@ -127,9 +127,36 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
     """Build the list for real particles ``0..n_real-1`` against all of
     ``x_ext [Ne, d]``.  ``r_search`` is a Python/array scalar (cm)."""
     cells, order, hs = _buckets(x_ext, r_search, table_size)
-    out = _rows(x_ext, jnp.arange(n_real), cells, order, hs, nbr, mask, r_search, capacity, cell_capacity,
-                table_size)
+    if n_real <= ROW_BLOCK:
+        out = _rows(x_ext, jnp.arange(n_real), cells, order, hs, nbr, mask, r_search, capacity, cell_capacity,
+                    table_size)
+    else:
+        out = _rows_blocked(x_ext, n_real, cells, order, hs, nbr, mask, r_search, capacity, cell_capacity,
+                            table_size)
     return _finish(x_ext, *out, capacity, prev)
+
+
+# rows per block of an in-step rebuild (issue #14): the candidate arrays of
+# a build are ``[rows, 3^d × cell_capacity]`` (27 × 24 candidates per row in
+# 3-D); built for all rows at once they were ~80 % of the step's temporary
+# memory (22.6 of 28.6 kB per particle, float64, the throughput block).  A
+# ``lax.map`` over blocks of rows keeps one block's candidates alive.
+ROW_BLOCK = 8192
+
+
+def _rows_blocked(x_ext, n_real, cells, order, hs, nbr, mask, r_search, capacity, cell_capacity, table_size):
+    """:func:`_rows` for rows ``0..n_real-1`` in blocks of :data:`ROW_BLOCK`
+    under ``lax.map`` (each row depends on its own data only: the same list).
+    The last block is padded with copies of the last row, dropped after."""
+    nb = -(-n_real // ROW_BLOCK)
+    rows = jnp.minimum(jnp.arange(nb * ROW_BLOCK), n_real - 1).reshape(nb, ROW_BLOCK)
+
+    def block(r):
+        return _rows(x_ext, r, cells, order, hs, nbr[r], mask[r], r_search, capacity, cell_capacity, table_size)
+
+    idx, valid, slot, count, over = jax.lax.map(block, rows)
+    flat = lambda a: a.reshape((nb * ROW_BLOCK,) + a.shape[2:])[:n_real]  # noqa: E731
+    return flat(idx), flat(valid), flat(slot), flat(count), jnp.any(over)
 
 
 def build_contact_list_chunked(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
