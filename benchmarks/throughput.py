@@ -65,7 +65,9 @@ def _damage_model(damage, dtype):
 
 
 def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: str = "none",
-            contact: bool = True) -> dict:
+            contact: bool = True, lean: bool | None = None) -> dict:
+    """One configuration; ``lean`` (default: N >= 500,000) frees the initial
+    carry before the timed call (memory at 1e6 particles)."""
     import dataclasses
 
     import equinox as eqx
@@ -82,6 +84,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
     if dtype_name == "float64":  # before the material is made (else its constants are rounded to float32)
         jax.config.update("jax_enable_x64", True)
     side = max(2, int(round(n_target ** (1.0 / 3.0))))
+    lean = side**3 >= 500_000 if lean is None else lean
     L = side * SPACING
     X = builder.lattice_block([0.0, 0.0, 0.0], [L, L, L], SPACING, 3)
     cu = materials.make_material("ofhc_copper", materials.LIBRARY["ofhc_copper"], dtype)
@@ -116,12 +119,17 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
         c1, r1 = advance(carry0, *args, 1, steps)
         jax.block_until_ready((c1, r1))
         first_s = time.perf_counter() - t0
+        if lean and not bool(c1.clist.overflow):
+            # large N: hold two carries (input and output of the timed call), not
+            # three; a contact overflow in the timed call is then reported, not redone
+            del carry0
+            sim = dataclasses.replace(sim, carry=None)
         t0 = time.perf_counter()
         c2, r2 = advance(c1, *args, 1, steps)
         jax.block_until_ready((c2, r2))
         steady_s = time.perf_counter() - t0
         bad = c1 if bool(c1.clist.overflow) else c2
-        if not bool(bad.clist.overflow) or reallocs >= 5:
+        if not bool(bad.clist.overflow) or reallocs >= 5 or sim.carry is None:
             break
         reallocs += 1
         need, cap = int(bad.clist.max_count), sim.static.contact_capacity
@@ -142,7 +150,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
         "jit_s": max(0.0, first_s - steady_s),
         "particle_steps_per_s": n * steps / steady_s,
         "bond_updates_per_s": nb * steps / steady_s,
-        "carry_MB": _tree_bytes(sim.carry) / 1e6, "geom_MB": _tree_bytes(sim.geom) / 1e6,
+        "carry_MB": _tree_bytes(c2) / 1e6, "geom_MB": _tree_bytes(sim.geom) / 1e6,
         "rss_build_MB": rss_build, "peak_rss_MB": _rss_mb(),
         "contact_overflow": bool(c2.clist.overflow),
         "errors": bool(int(err.cfl_step) >= 0 or int(err.nan_step) >= 0),
