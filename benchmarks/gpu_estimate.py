@@ -8,8 +8,8 @@ XLA's own numbers for it:
 - ``cost_analysis()``: flops and bytes accessed per step (the sum over the
   HLO ops of what each reads and writes: an upper bound of the memory
   traffic, since a GPU fuses at least as much as the CPU backend does);
-- ``memory_analysis()``: argument, output and temporary bytes (the device
-  memory a run needs, besides the set-up).
+- ``memory_analysis()``: output and temporary bytes; with the simulation's
+  own arrays, the device memory a run needs (besides the set-up).
 
 From these, per particle, it prints the bandwidth-bound step time and the
 largest N that fits for one GPU model (default: H100 SXM, 3.35 TB/s HBM3,
@@ -31,6 +31,12 @@ import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+
+def _nbytes(tree) -> int:
+    import jax
+
+    return sum(x.nbytes for x in jax.tree_util.tree_leaves(tree) if hasattr(x, "nbytes"))
 
 
 def analyse(n: int, dtype: str, contact: bool, steps: int) -> dict:
@@ -56,8 +62,9 @@ def analyse(n: int, dtype: str, contact: bool, steps: int) -> dict:
         # the scan body is counted once by the cost analysis (a while loop), i.e. per step
         "flops_per_particle_step": cost.get("flops", float("nan")) / N,
         "bytes_per_particle_step": cost.get("bytes accessed", float("nan")) / N,
-        "device_bytes_per_particle": (mem.argument_size_in_bytes + mem.output_size_in_bytes
-                                      + mem.temp_size_in_bytes) / N,
+        # what stays on the device: the whole simulation (arrays the step does not read included),
+        # the scan's output carry and XLA's temporaries
+        "device_bytes_per_particle": (_nbytes((c, p, g)) + mem.output_size_in_bytes + mem.temp_size_in_bytes) / N,
         "temp_bytes_per_particle": mem.temp_size_in_bytes / N,
     }
 

@@ -108,17 +108,26 @@ def main(argv=None) -> int:
     p.add_argument("--steps", default=None, help="steps per timed call, one int for all sizes (default by size)")
     p.add_argument("--out", default=os.path.join(HERE, "scaling"), help="output stem (.png and .json)")
     p.add_argument("--timeout", type=float, default=3600.0, help="per-configuration timeout (s)")
+    p.add_argument("--merge", action="store_true",
+                   help="keep the rows of an existing OUT.json (a new run of the same dtype, damage and size "
+                        "replaces its row): add sizes to a measured series")
     a = p.parse_args(argv)
     sizes = [int(float(x)) for x in a.sizes.split(",") if x.strip()]
     damages = ["none"] + ([a.damage] if a.damage and a.damage != "none" else [])
     series = {}
+    if a.merge and os.path.exists(a.out + ".json"):
+        with open(a.out + ".json") as fh:
+            for r in json.load(fh)["rows"]:
+                series.setdefault((r["dtype"], r["damage"]), []).append(r)
     for dtype in [d.strip() for d in a.dtypes.split(",") if d.strip()]:
         for damage in damages:
             rows = series.setdefault((dtype, damage), [])
             for n in sizes:
                 steps = int(a.steps) if a.steps else default_steps(n)
                 print(f"# N≈{n} {dtype} damage={damage} steps={steps} ...", file=sys.stderr, flush=True)
+                rows[:] = [r for r in rows if r["N_target"] != n]
                 rows.append(run_config(n, dtype, damage, steps, a.timeout))
+                rows.sort(key=lambda r: r["N_target"])
                 _save(series, a.out)  # after every configuration: a cut run keeps what it measured
                 r = rows[-1]
                 print("#   " + (r["error"] if "error" in r else
