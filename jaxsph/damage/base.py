@@ -42,7 +42,7 @@ def lost_particles(broken_bonds, mask):
     """``[N]`` bool: particles that have lost every bond (``broken_bonds [N, K]``
     from :func:`broken`).  They keep their last ``F`` and carry no strength
     or tension (SPEC §2)."""
-    return jnp.sum(mask & ~broken_bonds, axis=1) == 0
+    return ~jnp.any(mask & ~broken_bonds, axis=1)
 
 
 class BondWeights(NamedTuple):
