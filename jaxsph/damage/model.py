@@ -33,7 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..solvers.tlsph import partner_values
+from ..solvers.tlsph import at_bonds, partner_values
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
 from .area import AbstractArea, NormalisedArea
 from .base import AbstractDamage, BondWeights, broken, lost_particles
@@ -97,7 +97,7 @@ class BondDamage(AbstractDamage):
             # trace at width 0.02)
             floor = WEIGHT_FLOOR * self.width
             lost_e = extend_scalar(lost, geom)
-            keep = ~(lost[:, None] | lost_e[geom.nbr])
+            keep = ~(lost[:, None] | at_bonds(lost_e, geom))
             wb = geom.mask.astype(dtype) * jnp.where(keep, floor + (1.0 - floor) * (1.0 - state.D), 0.0)
         L, gt = self.softening.correction(geom, wb, static)
         return BondWeights(wb, L, gt, br, lost)
@@ -120,7 +120,7 @@ class BondDamage(AbstractDamage):
         dt = params.dt
         mask = geom.mask
         fm = mask.astype(st.D.dtype)
-        xij = x_ext[geom.nbr] - x[:, None, :]
+        xij = at_bonds(x_ext, geom) - x[:, None, :]
         l2 = jnp.sum(xij**2, -1)
         l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
         nvec = xij / l[..., None]
@@ -146,10 +146,10 @@ class BondDamage(AbstractDamage):
         V = geom.V0[: static.n] * J
         trd = jnp.trace(st.d, axis1=-2, axis2=-1)
         # l^{n-1}: x^{n-1} = x^n - Δt v^{n-1/2}
-        vij = extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
+        vij = at_bonds(extend_vector(st.v, geom), geom) - st.v[:, None, :]
         xprev = xij - dt * vij
         lprev = jnp.sqrt(jnp.maximum(jnp.sum(xprev**2, -1), 1e-300))
-        c = 0.5 * (geom.c_c[: static.n, None] + geom.c_c[geom.nbr])
+        c = 0.5 * (geom.c_c[: static.n, None] + at_bonds(geom.c_c, geom))
         return BondFields(l=l, lprev=lprev, dl=jnp.maximum(l - lprev, 0.0), dt=dt, V=V, Ve=extend_scalar(V, geom),
                           trd=trd, trde=extend_scalar(trd, geom), A=self.area.of(geom, st.D.shape), c=c,
                           nbr=geom.nbr, mask=geom.mask, w0=geom.w0, V0e=geom.V0, spacing=geom.spacing[: static.n],

@@ -38,6 +38,7 @@ __all__ = [
     "internal_force",
     "hourglass_force",
     "partner_values",
+    "at_bonds",
     "Hourglass",
 ]
 
@@ -65,7 +66,7 @@ def correction_matrix(geom, wb, correction: bool = True, regularise: bool = Fals
     n, _, d = geom.grad0.shape
     if not correction:
         return jnp.broadcast_to(jnp.eye(d, dtype=geom.grad0.dtype), (n, d, d))
-    V0j = geom.V0[geom.nbr] * wb
+    V0j = at_bonds(geom.V0, geom) * wb
     M = jnp.einsum("nk,nka,nkb->nab", V0j, geom.grad0, geom.dX)
     if not regularise:
         return safe_inverse(M)
@@ -84,7 +85,7 @@ def conditioning(geom, wb):
     the reference lattice, → 0 when the intact bonds stop spanning the space
     (all along one line after fracture)."""
     d = geom.grad0.shape[-1]
-    M = jnp.einsum("nk,nka,nkb->nab", geom.V0[geom.nbr] * wb, geom.grad0, geom.dX)
+    M = jnp.einsum("nk,nka,nkb->nab", at_bonds(geom.V0, geom) * wb, geom.grad0, geom.dX)
     scale = jnp.max(jnp.abs(M), axis=(-2, -1)) ** d
     return jnp.abs(det(M)) / jnp.maximum(scale, 1e-300)
 
@@ -101,8 +102,8 @@ def gradient_sum(field_ext, field, gt, geom, wb):
     displacements) and ``Ḟ`` (with velocities).  (Stacking ``u`` and ``v``
     into one gather and one sum measured slower, 1.3×.)
     """
-    dphi = field_ext[geom.nbr] - field[:, None, :]
-    V0j = geom.V0[geom.nbr] * wb
+    dphi = at_bonds(field_ext, geom) - field[:, None, :]
+    V0j = at_bonds(geom.V0, geom) * wb
     return jnp.einsum("nk,nka,nkb->nab", V0j, dphi, gt)
 
 
@@ -120,12 +121,21 @@ def internal_force(P, L, geom, force_weight):
     """
     B = jnp.einsum("nab,nbc->nac", P, L)  # P_i L_i
     V0i = geom.V0[: B.shape[0]]
-    coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
+    coef = force_weight * V0i[:, None] * at_bonds(geom.V0, geom)
     t = coef[..., None] * matvec(B[:, None], geom.grad0)  # [N, K, d]
     t_partner = partner_values(t, geom)
     if geom.ghost_src.shape[0]:  # the ghost reflection (identity without ghosts)
         t_partner = t_partner * geom.nbr_sign
     return jnp.sum(t - jnp.where(geom.mask[..., None], t_partner, 0.0), axis=1)
+
+
+def at_bonds(a, geom):
+    """``a[nbr]``: a per-particle array ``[Ne, ...]`` at every bond's partner
+    ``[N, K, ...]``.  The bond table's indices are in bounds and never
+    negative (padding = the row's own index), so the gather needs neither
+    the clamp nor the negative-index wrap of ``a[nbr]`` (two ``[N, K]``
+    integer arrays per gather, per step)."""
+    return a.at[geom.nbr].get(mode="promise_in_bounds", wrap_negative_indices=False)
 
 
 def partner_values(a, geom):
@@ -135,7 +145,7 @@ def partner_values(a, geom):
     n, k = geom.partner_row.shape
     idx_t = geom.partner_row.dtype if n * k < 2**31 else jnp.int64
     flat = geom.partner_row.astype(idx_t) * k + geom.partner_slot.astype(idx_t)
-    return a.reshape((n * k,) + a.shape[2:]).at[flat].get(mode="promise_in_bounds")
+    return a.reshape((n * k,) + a.shape[2:]).at[flat].get(mode="promise_in_bounds", wrap_negative_indices=False)
 
 
 def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
@@ -153,7 +163,7 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
     and ``δ`` is unchanged by the ghost reflection), so it is gathered as one
     number per bond rather than ``F_j`` (``d²``).
     """
-    xij = x_ext[geom.nbr] - x[:, None, :]
+    xij = at_bonds(x_ext, geom) - x[:, None, :]
     r2 = jnp.sum(xij**2, axis=-1)
     rs = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))  # padding bonds have r = 0
     xhat = xij / rs[..., None]
@@ -161,7 +171,7 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
     delta = delta_i + jnp.where(geom.mask, partner_values(delta_i, geom), 0.0)
     R2 = jnp.sum(geom.dX**2, -1)
     R2 = jnp.where(R2 > 0, R2, 1.0)
-    Emod = 0.5 * (modulus_i[:, None] + modulus_e[geom.nbr])
+    Emod = 0.5 * (modulus_i[:, None] + at_bonds(modulus_e, geom))
     V0i = geom.V0[: x.shape[0]]
-    c = 0.5 * alpha * wb * V0i[:, None] * geom.V0[geom.nbr] * geom.w0 * Emod / R2
+    c = 0.5 * alpha * wb * V0i[:, None] * at_bonds(geom.V0, geom) * geom.w0 * Emod / R2
     return -jnp.sum((c * delta)[..., None] * xhat, axis=1)
