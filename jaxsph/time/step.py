@@ -69,7 +69,9 @@ def step(carry: Carry, params, geom, static, f_ext=None):
     new = type(st)(
         t=st.t + dt, u=lf.u, v=lf.v, s=con.s, p=con.p, q=con.q, E=con.E, eps_p=con.eps_p,
         F=kin.F, d=kin.d, D=D, flag=flag, S=S,
-        t_break=jnp.where((D >= 1.0) & ~bw.broken, st.t + dt, st.t_break),
+        # a model that leaves D as it was (NoDamage) breaks no bond: t_break is
+        # passed through, not rewritten ([N, K] per step)
+        t_break=st.t_break if D is st.D else jnp.where((D >= 1.0) & ~bw.broken, st.t + dt, st.t_break),
         l_touch=l_touch if params.contact.rest_at_damage else st.l_touch,
         ledger=type(st.ledger)(boundary_work=st.ledger.boundary_work + lf.w_bc,
                                contact_dissipated=st.ledger.contact_dissipated + lf.w_diss,
@@ -78,7 +80,7 @@ def step(carry: Carry, params, geom, static, f_ext=None):
     )
     errors = check(carry.errors, carry.step, dt, con.dt_stable, (lf.u, lf.v, con.s, con.p, con.E), static.n)
     ke = 0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + lf.v**2))
-    new = jax.tree_util.tree_map(lambda a, b: jnp.where(errors.failed, a, b), st, new)
+    new = jax.tree_util.tree_map(lambda a, b: a if a is b else jnp.where(errors.failed, a, b), st, new)
     return Carry(state=new, clist=clist, errors=errors, step=carry.step + 1), (f.pe, ke)
 
 
