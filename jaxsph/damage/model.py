@@ -33,7 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..sph.bond_gather import bond_gather, masked_partner_values
+from ..solvers.tlsph import partner_values
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
 from .area import AbstractArea, NormalisedArea
 from .base import AbstractDamage, BondWeights, broken, lost_particles
@@ -120,7 +120,7 @@ class BondDamage(AbstractDamage):
         dt = params.dt
         mask = geom.mask
         fm = mask.astype(st.D.dtype)
-        xij = bond_gather(x, geom, "position") - x[:, None, :]  # = x_ext[nbr] - x, a gather as VJP
+        xij = x_ext[geom.nbr] - x[:, None, :]
         l2 = jnp.sum(xij**2, -1)
         l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
         nvec = xij / l[..., None]
@@ -137,7 +137,7 @@ class BondDamage(AbstractDamage):
         D = jnp.clip(D, 0.0, 1.0) * fm
         D = self.breaking.apply(D, geom, nvec)
         # both copies of a bond end the step equal (max over the pair)
-        pair = lambda a: jnp.maximum(a, masked_partner_values(a, geom)) * fm  # noqa: E731
+        pair = lambda a: jnp.maximum(a, partner_values(a, geom)) * fm  # noqa: E731
         D = pair(D)
         l_touch = jnp.where((D > 0) & ~jnp.isfinite(st.l_touch) & mask, l, st.l_touch)
         return D, pair(flag), pair(S), l_touch
@@ -146,7 +146,7 @@ class BondDamage(AbstractDamage):
         V = geom.V0[: static.n] * J
         trd = jnp.trace(st.d, axis1=-2, axis2=-1)
         # l^{n-1}: x^{n-1} = x^n - Δt v^{n-1/2}
-        vij = bond_gather(st.v, geom) - st.v[:, None, :]
+        vij = extend_vector(st.v, geom)[geom.nbr] - st.v[:, None, :]
         xprev = xij - dt * vij
         lprev = jnp.sqrt(jnp.maximum(jnp.sum(xprev**2, -1), 1e-300))
         c = 0.5 * (geom.c_c[: static.n, None] + geom.c_c[geom.nbr])

@@ -28,7 +28,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..sph.bond_gather import bond_gather, masked_partner_values
 from ..sph.linalg import det, matvec, safe_inverse
 
 __all__ = [
@@ -98,14 +97,11 @@ def corrected_gradient(geom, L):
 def gradient_sum(field_ext, field, gt, geom, wb):
     """``Σ_j wb V0_j (φ_j - φ_i) ⊗ g̃_ij`` for a vector field ``[N, d]``.
 
-    ``field_ext [Ne, d]`` (``None``: extended from ``field`` by
-    :func:`~jaxsph.sph.bond_gather.bond_gather`, whose VJP is a gather, not
-    a scatter-add), returns ``[N, d, d]``.  Used for ``F - I`` (with
+    ``field_ext [Ne, d]``, returns ``[N, d, d]``.  Used for ``F - I`` (with
     displacements) and ``Ḟ`` (with velocities).  (Stacking ``u`` and ``v``
     into one gather and one sum measured slower, 1.3×.)
     """
-    at = bond_gather(field, geom) if field_ext is None else field_ext[geom.nbr]
-    dphi = at - field[:, None, :]
+    dphi = field_ext[geom.nbr] - field[:, None, :]
     V0j = geom.V0[geom.nbr] * wb
     return jnp.einsum("nk,nka,nkb->nab", V0j, dphi, gt)
 
@@ -126,9 +122,10 @@ def internal_force(P, L, geom, force_weight):
     V0i = geom.V0[: B.shape[0]]
     coef = force_weight * V0i[:, None] * geom.V0[geom.nbr]
     t = coef[..., None] * matvec(B[:, None], geom.grad0)  # [N, K, d]
-    # with the ghost reflection (identity without ghosts); the VJP is the same gather
-    sign = geom.nbr_sign if geom.ghost_src.shape[0] else None
-    return jnp.sum(t - masked_partner_values(t, geom, sign), axis=1)
+    t_partner = partner_values(t, geom)
+    if geom.ghost_src.shape[0]:  # the ghost reflection (identity without ghosts)
+        t_partner = t_partner * geom.nbr_sign
+    return jnp.sum(t - jnp.where(geom.mask[..., None], t_partner, 0.0), axis=1)
 
 
 def partner_values(a, geom):
@@ -154,21 +151,17 @@ def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
 
     ``δ_j`` is the other copy's own ``δ`` (``X_ji = -X_ij``, ``x_ji = -x_ij``,
     and ``δ`` is unchanged by the ghost reflection), so it is gathered as one
-    number per bond rather than ``F_j`` (``d²``).  ``x_ext`` or ``modulus_e``
-    ``None``: gathered from ``x`` / ``modulus_i`` by
-    :func:`~jaxsph.sph.bond_gather.bond_gather` (a gather as VJP).
+    number per bond rather than ``F_j`` (``d²``).
     """
-    xj = bond_gather(x, geom, "position") if x_ext is None else x_ext[geom.nbr]
-    xij = xj - x[:, None, :]
+    xij = x_ext[geom.nbr] - x[:, None, :]
     r2 = jnp.sum(xij**2, axis=-1)
     rs = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))  # padding bonds have r = 0
     xhat = xij / rs[..., None]
     delta_i = jnp.sum((matvec(F[:, None], geom.dX) - xij) * xhat, -1)  # [N, K]
-    delta = delta_i + masked_partner_values(delta_i, geom)
+    delta = delta_i + jnp.where(geom.mask, partner_values(delta_i, geom), 0.0)
     R2 = jnp.sum(geom.dX**2, -1)
     R2 = jnp.where(R2 > 0, R2, 1.0)
-    Emod_j = bond_gather(modulus_i, geom, "scalar") if modulus_e is None else modulus_e[geom.nbr]
-    Emod = 0.5 * (modulus_i[:, None] + Emod_j)
+    Emod = 0.5 * (modulus_i[:, None] + modulus_e[geom.nbr])
     V0i = geom.V0[: x.shape[0]]
     c = 0.5 * alpha * wb * V0i[:, None] * geom.V0[geom.nbr] * geom.w0 * Emod / R2
     return -jnp.sum((c * delta)[..., None] * xhat, axis=1)

@@ -17,9 +17,13 @@ can be written as gathers through that map:
   the partner of ``i``'s bond to a ghost of ``j`` with the same reflection),
   the padding slots where they point (at the row itself, ``nbr[i, k] = i``).
 
-The forward computations are the ops the call sites used before, so forward
-runs are unchanged bit for bit; only the VJP differs (equal to JAX's to
-round-off, ``tests/test_bond_gather.py``).
+The forward computations are the plain gathers' ops, so a call site switched
+to them runs forward unchanged bit for bit (checked with
+``benchmarks/behaviour_check.py``); only the VJP differs (equal to JAX's to
+round-off, ``tests/test_bond_gather.py``).  The step does not use them: on
+CPU the scatter-adds are 1.6 % of a step's VJP and the gradient measured
+5-13 % slower with these (README, *Gradient cost and memory*); they are kept
+for accelerators, where scatter-adds are atomics (not measured).
 """
 
 from __future__ import annotations

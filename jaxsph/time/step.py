@@ -163,8 +163,7 @@ def _hourglass(st, bw, params, geom, x, xe, K_s, G):
     young = 9.0 * K_s * G / jnp.maximum(3.0 * K_s + G, 1e-30)
     young = jnp.where(G > 0, young, K_s)
     F = st.F if geom.F0 is None else relative_F(st.F, geom)
-    # None: the bond gathers of x and E go through bond_gather (gather VJPs; same forward)
-    return tlsph.hourglass_force(F, None, x, geom, bw.wb, young, None, params.hourglass.alpha)
+    return tlsph.hourglass_force(F, xe, x, geom, bw.wb, young, extend_scalar(young, geom), params.hourglass.alpha)
 
 
 def relative_F(F, geom):
@@ -215,8 +214,8 @@ def kinematics(st, lf: Leapfrog, bw, J, geom):
     ``l = Ḟ F_mid^{-1}``, ``d = sym l``, ``w = skew l``."""
     eye = jnp.eye(st.F.shape[-1], dtype=st.u.dtype)
     u = lf.u if geom.u_ref is None else lf.u - geom.u_ref
-    F_new = eye + tlsph.gradient_sum(None, u, bw.gt, geom, bw.wb)  # None: bond_gather (gather VJP)
-    Fdot = tlsph.gradient_sum(None, lf.v, bw.gt, geom, bw.wb)
+    F_new = eye + tlsph.gradient_sum(extend_vector(u, geom), u, bw.gt, geom, bw.wb)
+    Fdot = tlsph.gradient_sum(extend_vector(lf.v, geom), lf.v, bw.gt, geom, bw.wb)
     if geom.F0 is not None:  # updated reference: F = F_rel F0, Ḟ = Ḟ_rel F0
         F_new = jnp.einsum("nab,nbc->nac", F_new, geom.F0)
         Fdot = jnp.einsum("nab,nbc->nac", Fdot, geom.F0)
