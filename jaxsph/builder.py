@@ -157,8 +157,9 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     mass = rho_b[body] * V0[:n]
     K_c, rho_c, c_c, dt = _moduli_and_time_step(bodies, materials, body, ghosts, spacing, numerics.cfl, dt, output_dt)
 
-    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
-    i32 = lambda a: jnp.asarray(a, jnp.int32)  # noqa: E731
+    # host-side conversion, then one transfer (jnp.asarray(a, dtype) compiles a convert per shape)
+    f = lambda a: _device(a, dtype)  # noqa: E731
+    i32 = lambda a: _device(a, np.int32)  # noqa: E731
     bond = _bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
                           strength_scatter, scatter_seed, jnp.dtype(dtype))
     bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
@@ -168,11 +169,11 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         X=f(X), mass=f(mass), spacing=f(se), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
-        nbr=i32(table.nbr), mask=jnp.asarray(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), nbr_sign=jnp.asarray(sign_e.astype(dtype)[table.nbr]),
-        dX=f(table.dX), **{k: jnp.asarray(v) for k, v in bond.items()},
-        L0=jnp.zeros((n, dim, dim), dtype), gt0=jnp.zeros((n, table.K, dim), dtype),
-        bc_mask=jnp.asarray(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
+        nbr=i32(table.nbr), mask=jax.device_put(table.mask), partner_row=i32(table.partner_row),
+        partner_slot=i32(table.partner_slot), nbr_sign=jax.device_put(sign_e.astype(dtype)[table.nbr]),
+        dX=f(table.dX), **{k: jax.device_put(v) for k, v in bond.items()},
+        L0=f(np.zeros((n, dim, dim))), gt0=f(np.zeros((n, table.K, dim))),
+        bc_mask=jax.device_put(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
     K, n_bonds = table.K, int(table.mask.sum())
@@ -188,13 +189,12 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         contact_skin=numerics.contact_skin, hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))),
         gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
     )
-    # measure the contact-list occupancy at t = 0 and allocate with margin (max_count is the
-    # count before capping, so a probe of capacity 1 measures it)
-    probe = _initial_contact_list(state, geom, static, capacity=1)
-    cap = int(probe.max_count) + max(8, int(0.5 * int(probe.max_count)))
+    # the contact list at t = 0, allocated from its occupancy with margin
+    clist = _initial_contact_list(X, ghosts, se, geom, static, dtype,
+                                  capacity=lambda max_count: max_count + max(8, int(0.5 * max_count)))
+    cap = int(clist.idx.shape[1])
     static = dataclasses.replace(static, contact_capacity=cap)
-    carry = Carry(state=state, clist=_initial_contact_list(state, geom, static), errors=Errors.none(dtype),
-                  step=jnp.asarray(0, jnp.int32))
+    carry = Carry(state=state, clist=clist, errors=Errors.none(dtype), step=_device(0, np.int32))
     meta = {
         "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": n_bonds,
         "bond_slots": K, "dt_us": float(dt), "dim": dim, "kernel": numerics.kernel,
@@ -224,11 +224,21 @@ def _thin_body(bodies, dim, planes):
     return None
 
 
+def _device(a, dtype):
+    """``jnp.asarray(a, dtype)`` converted on the host (numpy's float64 →
+    float32 rounds to nearest, as XLA's convert), then ``device_put`` (in
+    this JAX, ``jnp.asarray`` of a numpy array compiles a copy program per
+    shape, and with a dtype a convert)."""
+    return jax.device_put(np.asarray(a).astype(dtype, copy=False))
+
+
 def _cast(tree, dtype):
     """Floating leaves of a model tree (python floats included) to ``dtype``."""
     def one(a):
-        if isinstance(a, (jax.Array, np.ndarray, float)) and jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating):
-            return jnp.asarray(a, dtype)
+        if isinstance(a, (jax.Array, np.ndarray, float)) and np.issubdtype(np.asarray(a).dtype, np.floating):
+            if isinstance(a, jax.Array) and a.dtype == jnp.dtype(dtype):
+                return jnp.asarray(a, dtype)  # as before: the array itself
+            return _device(a, dtype)
         return a
     return jax.tree_util.tree_map(one, tree)
 
@@ -246,9 +256,11 @@ def _reference_moduli(mat):
     from .materials.point import MaterialPoint
 
     # the reference state, with the initial history (e.g. T0) a model may read
-    z = jnp.zeros((), jnp.asarray(mat.rho0).dtype)
+    # (built on the host: 0 and J = 0 + 1 = 1, exactly, without a compiled program each)
+    dt_ = jnp.asarray(mat.rho0).dtype
+    z, one = jax.device_put(np.zeros((), dt_)), jax.device_put(np.ones((), dt_))
     hist = {k: mat.initial_history(k, 1, z.dtype)[0] for k in mat.history_names}
-    pt0 = MaterialPoint(eps_p=z, rate=z, J=z + 1.0, E=z, p=z, history=hist)
+    pt0 = MaterialPoint(eps_p=z, rate=z, J=one, E=z, p=z, history=hist)
     return float(mat.eos.reference_bulk_modulus()), float(mat.strength.shear_modulus(pt0))
 
 
@@ -293,15 +305,15 @@ def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region,
         nbr, mask = table.nbr[rows], table.mask[rows]
         hij = 0.5 * (h[rows, None] + he[nbr])
         dXij = -table.dX[rows]  # X_i - X_j
-        g = np.asarray(kern.grad(jnp.asarray(dXij), jnp.asarray(hij)))
+        g = np.asarray(kern.grad(jax.device_put(dXij), jax.device_put(hij)))
         g = np.where(mask[..., None], g, 0.0)
         out["grad0"][rows] = g
-        out["w0"][rows] = np.where(mask, np.asarray(kern.w(jnp.linalg.norm(jnp.asarray(dXij), axis=-1),
-                                                           jnp.asarray(hij))), 0.0)
+        out["w0"][rows] = np.where(mask, np.asarray(kern.w(jnp.linalg.norm(jax.device_put(dXij), axis=-1),
+                                                           jax.device_put(hij))), 0.0)
         out["area0"][rows] = V0[rows, None] * V0[nbr] * np.linalg.norm(g, axis=-1)
         rij = np.linalg.norm(table.dX[rows], axis=-1)
-        area_norm = np.asarray(normalised_area(jnp.asarray(rij), jnp.asarray(hij), jnp.asarray(se[rows, None]),
-                                               jnp.asarray(se[nbr]), dim, kernel))
+        put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
+        area_norm = np.asarray(normalised_area(put(rij), put(hij), put(se[rows, None]), put(se[nbr]), dim, kernel))
         out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
         out["damage_region"][rows] = (region[rows, None] & region_e[nbr] & mask).astype(float)
     out["strength_scale"] = _strength_scale(table, n, scatter, seed).astype(dtype)
@@ -323,18 +335,24 @@ def _strength_scale(table, n, scatter, seed):
     return np.where(table.mask, strength_scale, 1.0)
 
 
-def _initial_contact_list(state, geom, static, capacity=None):
-    """:func:`jaxsph.time.step.initial_contact_list`, rows in chunks
-    (:func:`jaxsph.sph.neighbours.build_contact_list_chunked`: the same list
-    without the ``[N, 3^d × cell_capacity]`` candidate arrays of all rows)."""
-    from .sph.neighbours import build_contact_list_chunked
-    from .time.step import contact_search_radius
+def _initial_contact_list(X, ghosts, se, geom, static, dtype, capacity):
+    """:func:`jaxsph.time.step.initial_contact_list` at ``u = 0``, built on the
+    host (:func:`jaxsph.sph.neighbours.build_contact_list_setup`: the same
+    list, the capacity from its exact occupancy ``capacity(max_count)``).
+    The extended positions and the search radius are the op-by-op ones of
+    :func:`~jaxsph.sph.ghosts.extended_positions` and
+    :func:`~jaxsph.time.step.contact_search_radius` in ``dtype``."""
+    from .sph.neighbours import build_contact_list_setup
 
-    xe = _ghosts.extended_positions(geom.X + state.u, geom)
-    r, _ = contact_search_radius(geom, static)
-    return build_contact_list_chunked(xe, static.n, geom.nbr, geom.mask, r,
-                                      capacity=capacity or static.contact_capacity,
-                                      cell_capacity=static.cell_capacity, table_size=static.hash_size)
+    dt_ = np.dtype(dtype)
+    x = X.astype(dt_) + np.zeros((), dt_)  # geom.X + state.u (u = 0: as the sum, -0 included)
+    if ghosts.n:
+        x = np.concatenate([x, x[ghosts.src] * ghosts.sign.astype(dt_) + ghosts.offset.astype(dt_)])
+    lmax = se.astype(dt_).max()
+    r = lmax + np.asarray(static.contact_skin, dt_) * lmax
+    return build_contact_list_setup(x, static.n, np.asarray(geom.nbr), np.asarray(geom.mask), r,
+                                    capacity=capacity, cell_capacity=static.cell_capacity,
+                                    table_size=static.hash_size, x_build=jax.device_put(x))
 
 
 def _reference_correction(geom, correction, dtype):
@@ -349,10 +367,10 @@ def _reference_correction(geom, correction, dtype):
     for a in range(0, n, step):
         rows = slice(a, min(n, a + step))
         part = SimpleNamespace(V0=geom.V0, nbr=geom.nbr[rows], dX=geom.dX[rows], grad0=geom.grad0[rows])
-        L = _tl.correction_matrix(part, geom.mask[rows].astype(dtype), correction)
+        L = _tl.correction_matrix(part, jax.device_put(np.asarray(geom.mask)[rows].astype(dtype)), correction)
         L0[rows] = np.asarray(L)
         gt0[rows] = np.asarray(_tl.corrected_gradient(part, L))
-    return {"L0": jnp.asarray(L0), "gt0": jnp.asarray(gt0)}
+    return {"L0": jax.device_put(L0), "gt0": jax.device_put(gt0)}
 
 
 def _boundary_arrays(n, dim, velocity_bcs, walls):
@@ -398,15 +416,15 @@ def _initial_state(bodies, slices, materials, n, dim, K, dtype):
         eos, one = materials[mi].eos, jnp.ones_like(jnp.asarray(materials[mi].rho0))
         e = one * eos.initial_energy()
         E0[a_:b_], p0[a_:b_] = float(e), float(eos.pressure(one, e))
-    z = jnp.zeros((), dtype)
+    # built on the host and transferred (jnp.zeros/full/broadcast_to compile one program per shape)
+    f = lambda a: _device(a, dtype)  # noqa: E731
+    z = f(np.zeros(()))
+    zeros = lambda *shape: f(np.zeros(shape))  # noqa: E731
     state = State(
-        t=z, u=jnp.zeros((n, dim), dtype), v=jnp.asarray(v0, dtype), s=jnp.zeros((n, dim, dim), dtype),
-        p=jnp.asarray(p0, dtype), q=jnp.zeros(n, dtype), E=jnp.asarray(E0, dtype),
-        eps_p=jnp.zeros(n, dtype), F=jnp.broadcast_to(jnp.eye(dim, dtype=dtype), (n, dim, dim)),
-        d=jnp.zeros((n, dim, dim), dtype), D=jnp.zeros((n, K), dtype), flag=jnp.zeros((n, K), dtype),
-        S=jnp.zeros((n, K), dtype), t_break=jnp.full((n, K), jnp.inf, dtype),
-        l_touch=jnp.full((n, K), jnp.inf, dtype), ledger=Ledger(z, z, z),
-        history={k: jnp.asarray(v, dtype) for k, v in history.items()},
+        t=z, u=zeros(n, dim), v=f(v0), s=zeros(n, dim, dim), p=f(p0), q=zeros(n), E=f(E0), eps_p=zeros(n),
+        F=f(np.broadcast_to(np.eye(dim), (n, dim, dim))), d=zeros(n, dim, dim), D=zeros(n, K), flag=zeros(n, K),
+        S=zeros(n, K), t_break=f(np.full((n, K), np.inf)), l_touch=f(np.full((n, K), np.inf)),
+        ledger=Ledger(z, z, z), history={k: f(v) for k, v in history.items()},
     )
     return state, v0
 

@@ -18,22 +18,73 @@
 from __future__ import annotations
 
 import os
+import sys
+import threading
 
 import numpy as np
 
 from .gauges import gauge_units
 from .summary import damage_model_name, has_damage
 
-__all__ = ["plot_run", "plot_gauges", "plot_damage", "plot_fragments", "plot_profile", "gauge_label", "free_time"]
+__all__ = ["plot_run", "plot_gauges", "plot_damage", "plot_fragments", "plot_profile", "gauge_label", "free_time",
+           "particle_damage_np", "preload"]
 
 
-def _pyplot():
+_PRELOAD: threading.Thread | None = None
+
+
+def _import_pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def preload():
+    """Import matplotlib (Agg) in a background thread, once per process, so
+    that the import overlaps the run (XLA compiles and runs without the GIL)
+    instead of adding to the end of it; :func:`_pyplot` waits for it."""
+    global _PRELOAD
+    if _PRELOAD is None and "matplotlib.pyplot" not in sys.modules:
+        def warm():
+            try:
+                _import_pyplot()
+            except Exception:  # noqa: BLE001 - _pyplot raises it again where it matters
+                pass
+
+        _PRELOAD = threading.Thread(target=warm, name="jaxsph-matplotlib-preload", daemon=True)
+        _PRELOAD.start()
+
+
+def _pyplot():
+    if _PRELOAD is not None:
+        _PRELOAD.join()
+    return _import_pyplot()
+
+
+def _save(fig, path, plt):
+    """Lay out (tight), write ``path`` at 120 dpi and close ``fig``.  The
+    layout engine is dropped after the layout: the placeholder that
+    ``tight_layout`` leaves makes ``savefig`` draw the figure twice (the
+    first draw only re-runs a layout that is already done)."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def particle_damage_np(D, mask):
+    """:func:`jaxsph.damage.base.particle_damage` in numpy, the same values
+    and dtype (counts are exact; one division in JAX's default float):
+    outside ``jit`` the JAX version compiles a program per op."""
+    import jax
+
+    D, mask = np.asarray(D), np.asarray(mask)
+    fd, idt = jax.dtypes.canonicalize_dtype(np.float64), jax.dtypes.canonicalize_dtype(np.int64)
+    nb = np.maximum(np.sum(mask, axis=1, dtype=idt), 1)
+    return np.sum(mask & (D >= 1.0), axis=1, dtype=idt).astype(fd) / nb.astype(fd)
 
 
 def plot_run(out_dir, res, fragments=None):
@@ -75,9 +126,7 @@ def plot_gauges(out_dir, res):
         if ax.lines:  # a problem without gauges gets an empty frame, not a legend warning
             ax.legend(fontsize=8)
     fig.suptitle(f"jaxsph {res.sim.meta.get('problem', '')} — {res.sim.static.dim}-D", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "gauges.png"), dpi=120)
-    plt.close(fig)
+    _save(fig, os.path.join(out_dir, "gauges.png"), plt)
 
 
 def free_time(sim, particles):
@@ -101,12 +150,11 @@ def free_time(sim, particles):
 
 def plot_damage(out_dir, sim):
     """``damage.png`` of the final state of ``sim``."""
-    from ..damage.base import particle_damage
     from ..damage.fragments import first_break_plane
 
     plt = _pyplot()
-    pd = np.asarray(particle_damage(sim.carry.state.D, sim.geom.mask))
-    X = np.asarray(sim.geom.X[:, 0]) * 10.0
+    pd = particle_damage_np(sim.carry.state.D, sim.geom.mask)
+    X = np.asarray(sim.geom.X)[:, 0] * 10.0
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for b in sim.meta["bodies"]:
         a, z = b["slice"]
@@ -124,9 +172,7 @@ def plot_damage(out_dir, sim):
     ax.set_title(f"damage at t = {float(sim.carry.state.t):.2f} µs ({damage_model_name(sim)})")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "damage.png"), dpi=120)
-    plt.close(fig)
+    _save(fig, os.path.join(out_dir, "damage.png"), plt)
 
 
 def plot_fragments(out_dir, sim, fr):
@@ -157,9 +203,7 @@ def plot_fragments(out_dir, sim, fr):
                  fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fragments.png"), dpi=120)
-    plt.close(fig)
+    _save(fig, os.path.join(out_dir, "fragments.png"), plt)
 
 
 def plot_profile(out_dir, z, r, *, particles=None, initial=None, reference=None, measured=None, title=""):
@@ -193,6 +237,4 @@ def plot_profile(out_dir, z, r, *, particles=None, initial=None, reference=None,
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "profile.png"), dpi=120)
-    plt.close(fig)
+    _save(fig, os.path.join(out_dir, "profile.png"), plt)

@@ -33,6 +33,7 @@ import numpy as np
 from .. import __version__
 from .gauges import gauge_tables_toml, gauge_units, particle_field
 from .plots import plot_run
+from .plots import preload as preload_plots
 from .summary import damage_model_name, damage_summary, has_damage, mass_unit, write_summary
 from .xdmf import write_xdmf
 
@@ -98,6 +99,7 @@ class RunWriter:
     def __init__(self, out_dir, sim, config_toml: str | None = None, snapshots: int = 5,
                  n_out_expected: int | None = None, argv=None, resume: dict | None = None):
         os.makedirs(out_dir, exist_ok=True)
+        preload_plots()  # matplotlib's import overlaps the run (the plots come at close)
         self.dir = out_dir
         self.sim = sim
         self.argv = argv
@@ -269,7 +271,7 @@ class RunWriter:
         grp = self.snap.create_group(name)
         grp.attrs["time_us"] = float(st.t)
         self.last_snap_t = float(st.t)
-        x = np.asarray(sim.geom.X + st.u, float)
+        x = (np.asarray(sim.geom.X) + np.asarray(st.u)).astype(float)  # (numpy: no compiled add)
         fields = [("x", x, "cm"), ("v", np.asarray(st.v) * 1e4, "m/s")]
         if d < 3:
             fields.append(("x_xyz", np.pad(x, ((0, 0), (0, 3 - d))), "cm"))
@@ -294,8 +296,8 @@ class RunWriter:
     def _write_damage(self, sim):
         """Bond damage and fragments of the final state into ``result.h5``;
         returns the :class:`~jaxsph.damage.fragments.Fragments`."""
-        from ..damage.base import particle_damage
         from ..damage.fragments import fragments_of, mott_curve
+        from .plots import particle_damage_np
 
         st = sim.carry.state
         grp = self.h5.create_group("damage")
@@ -303,7 +305,7 @@ class RunWriter:
         _datasets(grp, (("D", st.D, "1"), ("flag", st.flag, "1"), ("S", st.S, "cm"),
                         ("t_break", st.t_break, "us"), ("nbr", sim.geom.nbr, "index"),
                         ("mask", sim.geom.mask, "1"),
-                        ("particle_damage", particle_damage(st.D, sim.geom.mask), "1")))
+                        ("particle_damage", particle_damage_np(st.D, sim.geom.mask), "1")))
         fr = fragments_of(sim)
         fg = self.h5.create_group("fragments")
         _datasets(fg, (("labels", fr.labels, "index"), ("mass", fr.mass, mass_unit(sim.static.dim)),

@@ -138,20 +138,190 @@ def build_contact_list_chunked(x_ext, n_real, nbr, mask, r_search, *, capacity, 
     ``[N, 3^d × cell_capacity]`` candidate arrays only ever exist for one
     chunk (for the set-up of large bodies).  The cells are found op by op
     outside ``jit``, as :func:`jaxsph.time.step.initial_contact_list` does
-    (inside, XLA may round ``x / r`` differently at cell boundaries)."""
-    cells, order, hs = _buckets(x_ext, r_search, table_size)
+    (inside, XLA may round ``x / r`` differently at cell boundaries).
+    ``capacity`` may be a function ``max_count -> capacity``: see
+    :func:`build_contact_list_setup`, which this calls."""
+    return build_contact_list_setup(np.asarray(x_ext), n_real, np.asarray(nbr), np.asarray(mask),
+                                    np.asarray(r_search), capacity=capacity, cell_capacity=cell_capacity,
+                                    table_size=table_size, rows_per_chunk=rows_per_chunk, x_build=x_ext)
+
+
+# ---- the set-up list (numpy, at most one compilation) ----
+#
+# The list of capacity C is a prefix of the list of any larger capacity: the
+# candidates of a row are compacted in their fixed order, the slot of an
+# entry depends on that entry only, and the columns past a row's count hold
+# (self, False, -1).  So the set-up finds the capacity from the exact count
+# and slices (or pads) one list, instead of a probe and a rebuild (two
+# compilations of `_rows`).  Everything but the distance test is integer
+# work, done in numpy; in 1-D the distance |x_j - x_i| = sqrt(dx·dx) is
+# exact too, so the 1-D list is all numpy.  In 2-D/3-D XLA may fuse the
+# distance (a contracted multiply-add), so the list comes from the jitted
+# `_rows` itself; numpy only estimates its capacity (a wrong estimate costs
+# a slice, a pad or, if too small, a second call).
+
+_SETUP_ROWS_NUMPY = 1 << 16  # 2-D/3-D: estimate the capacity in numpy up to this many rows, else probe in jit
+
+
+def _int_dtype():
+    """JAX's default integer (int64 with float64 enabled, else int32): the
+    dtype of ``arange``, ``argsort``, ``sum`` of booleans and ``argmax``."""
+    return jax.dtypes.canonicalize_dtype(np.int64)
+
+
+def _hash_np(cells, table_size):
+    """:func:`_hash` in numpy (the same uint32 arithmetic, modulo 2^32)."""
+    d = cells.shape[-1]
+    h = np.zeros(cells.shape[:-1], np.uint32)
+    for a in range(d):
+        h = (h + cells[..., a].astype(np.uint32)) * np.uint32(_PRIMES[a])
+    h = h ^ (h >> np.uint32(16))
+    h = h * np.uint32(0x85EBCA6B)
+    h = h ^ (h >> np.uint32(13))
+    h = h * np.uint32(0xC2B2AE35)
+    h = h ^ (h >> np.uint32(16))
+    return (h % np.uint32(table_size)).astype(np.int32)
+
+
+def _buckets_np(x_ext, r_search, table_size):
+    """:func:`_buckets` run op by op, in numpy.  XLA computes the op-by-op
+    ``x / r`` (``r`` a scalar, broadcast) as ``x * (1 / r)`` (its algebraic
+    simplifier's rewrite of a division by a broadcast), so this does too: a
+    true division puts some particles one cell over (measured: 2-D Panov);
+    ``jnp.argsort`` is a stable sort."""
+    recip = np.asarray(1, x_ext.dtype) / np.asarray(r_search, x_ext.dtype)
+    cells = np.floor(x_ext * recip).astype(np.int32)
+    h = _hash_np(cells, table_size)
+    order = np.argsort(h, kind="stable").astype(_int_dtype())
+    return cells, order, h[order]
+
+
+def _candidates_np(x_ext, rows, cells, order, hs, r_search, cell_capacity, table_size):
+    """The candidates of ``rows`` in :func:`_rows`' order and which of them are
+    partners: ``(cand [n, M], ok [n, M], bucket_over)``.  ``ok`` is exact
+    for ``d = 1``; in 2-D/3-D the distance may round differently from XLA's."""
+    ne, d = x_ext.shape
+    nr = len(rows)
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), np.int32)
+    hn = _hash_np(cells[rows][:, None, :] + offsets[None], table_size)  # [n, M]
+    m = offsets.shape[0]
+    earlier = np.tril(np.ones((m, m), bool), -1)
+    dup = np.any((hn[:, :, None] == hn[:, None, :]) & earlier[None], axis=-1)
+    start = np.searchsorted(hs, hn, side="left")
+    pos = start[..., None] + np.arange(cell_capacity)
+    posc = np.clip(pos, 0, ne - 1)
+    in_bucket = (pos < ne) & (hs[posc] == hn[..., None]) & ~dup[..., None]
+    after = np.clip(start + cell_capacity, 0, ne - 1)
+    bucket_over = bool(np.any((start + cell_capacity < ne) & (hs[after] == hn) & ~dup))
+    cand = order[posc].reshape(nr, -1)
+    dx = x_ext[cand] - x_ext[rows][:, None, :]
+    r = np.sqrt(dx[..., 0] * dx[..., 0]) if d == 1 else np.linalg.norm(dx, axis=-1)
+    ok = in_bucket.reshape(nr, -1) & (cand != rows[:, None]) & (r < r_search)
+    return cand, ok, bucket_over
+
+
+def _compact_np(rows, cand, ok, nbr, mask, capacity):
+    """:func:`_rows`' lists ``(idx, valid, slot)`` of capacity ``capacity``
+    from the candidates (integer work: identical)."""
+    nr = len(rows)
+    pos = np.cumsum(ok, axis=1) - 1
+    keep = ok & (pos < capacity)
+    ri, ci = np.nonzero(keep)
+    idx = np.broadcast_to(rows[:, None], (nr, capacity)).copy()
+    valid = np.zeros((nr, capacity), bool)
+    idx[ri, pos[ri, ci]] = cand[ri, ci]
+    valid[ri, pos[ri, ci]] = True
+    eq = (idx[:, :, None] == nbr[:, None, :].astype(idx.dtype)) & mask[:, None, :]
+    slot = np.where(np.any(eq, -1), np.argmax(eq, -1), -1).astype(idx.dtype)
+    return idx, valid, np.where(valid, slot, -1)
+
+
+def _resize(idx, valid, slot, capacity):
+    """The set-up list (rows ``0..n-1``) at another capacity (the prefix
+    property): slice, or pad with ``(self, False, -1)``.  Exact only when no
+    row has more partners than the list's own capacity."""
+    nr, c = idx.shape
+    if capacity <= c:
+        return idx[:, :capacity], valid[:, :capacity], slot[:, :capacity]
+    pad = capacity - c
+    own = np.broadcast_to(np.arange(nr, dtype=idx.dtype)[:, None], (nr, pad))
+    return (np.concatenate([idx, own], 1), np.concatenate([valid, np.zeros((nr, pad), bool)], 1),
+            np.concatenate([slot, np.full((nr, pad), -1, slot.dtype)], 1))
+
+
+def _jit_rows(x_ext, cells, order, hs, nbr, mask, r_search, n_real, capacity, cell_capacity, table_size,
+              rows_per_chunk):
+    """The jitted :func:`_rows` over all real rows in chunks of one shape (the
+    last one padded with copies of the last row): one compilation.  Returns
+    numpy ``(idx, valid, slot, count, bucket_over)``."""
     rows_fn = jax.jit(_rows, static_argnums=(8, 9, 10))
+    step = min(rows_per_chunk, n_real)
+    xj, cj, oj, hj, rj = (jax.device_put(a) for a in (x_ext, cells, order, hs, r_search))
     parts = []
-    for a in range(0, n_real, rows_per_chunk):
-        rows = jnp.arange(a, min(n_real, a + rows_per_chunk))
-        parts.append([np.asarray(v) for v in rows_fn(x_ext, rows, cells, order, hs, nbr[a:a + len(rows)],
-                                                    mask[a:a + len(rows)], r_search, capacity, cell_capacity,
-                                                    table_size)])
-    if not parts:
-        return build_contact_list(x_ext, n_real, nbr, mask, r_search, capacity=capacity,
-                                  cell_capacity=cell_capacity, table_size=table_size)
-    idx, valid, slot, count = (jnp.asarray(np.concatenate([p[k] for p in parts])) for k in range(4))
-    return _finish(x_ext, idx, valid, slot, count, jnp.asarray(any(bool(p[4]) for p in parts)), capacity, None)
+    for a in range(0, n_real, step):
+        b = min(n_real, a + step)
+        sel = np.minimum(np.arange(a, a + step), n_real - 1)
+        rows = jax.device_put(sel.astype(_int_dtype()))
+        out = rows_fn(xj, rows, cj, oj, hj, jax.device_put(nbr[sel]), jax.device_put(mask[sel]), rj, capacity,
+                      cell_capacity, table_size)
+        parts.append([np.asarray(v)[: b - a] for v in out[:4]] + [bool(out[4])])
+    return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), any(p[4] for p in parts))
+
+
+def build_contact_list_setup(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
+                             rows_per_chunk=1 << 14, x_build=None):
+    """The contact list of the real particles ``0..n_real-1`` at set-up,
+    identical to :func:`build_contact_list` with the cells found op by op
+    (numpy arrays in; ``x_build``, default ``x_ext``, is stored as the build
+    positions).  ``capacity``: an int, or a function ``max_count ->
+    capacity`` (the list is then allocated from the exact occupancy)."""
+    x_ext, nbr, mask = np.asarray(x_ext), np.asarray(nbr), np.asarray(mask)
+    r_search = np.asarray(r_search)
+    d = x_ext.shape[1]
+    cells, order, hs = _buckets_np(x_ext, r_search, table_size)
+    rows_all = np.arange(n_real, dtype=_int_dtype())
+    fixed = capacity if not callable(capacity) else None
+    if d == 1 or n_real <= _SETUP_ROWS_NUMPY:
+        parts = []
+        for a in range(0, n_real, rows_per_chunk):
+            rows = rows_all[a:a + rows_per_chunk]
+            parts.append(_candidates_np(x_ext, rows, cells, order, hs, r_search, cell_capacity, table_size))
+        counts = [p[1].sum(axis=1) for p in parts]
+        est = int(max((int(c.max()) for c in counts if c.size), default=0))
+    if d == 1:
+        cap = fixed if fixed is not None else int(capacity(est))
+        lists = [_compact_np(rows_all[a:a + rows_per_chunk], p[0], p[1], nbr[a:a + rows_per_chunk],
+                             mask[a:a + rows_per_chunk], cap) for a, p in zip(range(0, n_real, rows_per_chunk), parts)]
+        idx, valid, slot = (np.concatenate([li[k] for li in lists]) if lists else
+                            np.zeros((0, cap), (_int_dtype(), bool, _int_dtype())[k]) for k in range(3))
+        count = np.concatenate(counts).astype(_int_dtype()) if counts else np.zeros(0, _int_dtype())
+        bucket_over = any(p[2] for p in parts)
+    else:
+        if fixed is not None:
+            guess = fixed
+        elif n_real <= _SETUP_ROWS_NUMPY:
+            guess = int(capacity(est))
+        else:  # too many rows for the numpy estimate: a probe of capacity 1 gives the count
+            guess = int(capacity(int(_jit_rows(x_ext, cells, order, hs, nbr, mask, r_search, n_real, 1,
+                                               cell_capacity, table_size, rows_per_chunk)[3].max())))
+        idx, valid, slot, count, bucket_over = _jit_rows(x_ext, cells, order, hs, nbr, mask, r_search, n_real,
+                                                         guess, cell_capacity, table_size, rows_per_chunk)
+        mc = int(count.max()) if count.size else 0
+        cap = fixed if fixed is not None else int(capacity(mc))
+        if cap != guess:
+            if mc <= guess:  # the prefix property: no entry was dropped
+                idx, valid, slot = _resize(idx, valid, slot, cap)
+            else:  # the estimate was short: the list at the right capacity
+                idx, valid, slot, count, bucket_over = _jit_rows(x_ext, cells, order, hs, nbr, mask, r_search,
+                                                                 n_real, cap, cell_capacity, table_size,
+                                                                 rows_per_chunk)
+    max_count = count.max() if count.size else np.zeros((), count.dtype)
+    idt = _int_dtype()
+    put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
+    return ContactList(idx=put(idx.astype(idt)), valid=put(valid), slot=put(slot.astype(idt)),
+                       x_build=put(x_ext) if x_build is None else x_build,
+                       overflow=put(np.asarray(bool(max_count > cap) | bool(bucket_over))),
+                       max_count=put(np.asarray(max_count, idt)), n_builds=put(np.asarray(1, np.int32)))
 
 
 # the vmap axis of an ensemble (jaxsph.ensemble): inside it, one member's
