@@ -144,7 +144,7 @@ def plot_gauges(out_dir, res):
     of the target marked (a free piece carries no load, so from then on the
     gauge reads 0 to round-off); other gauges in a third panel."""
     from ..output.gauges import gauge_units
-    from ..output.plots import _pyplot, free_time, gauge_label
+    from ..output.plots import _pyplot, _save, free_time, gauge_label
 
     plt = _pyplot()
     sim = res.sim
@@ -180,9 +180,7 @@ def plot_gauges(out_dir, res):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     fig.suptitle(f"Panov plate impact, {sim.static.dim}-D, {sim.meta.get('damage_model', '')} damage", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(f"{out_dir}/gauges.png", dpi=120)
-    plt.close(fig)
+    _save(fig, f"{out_dir}/gauges.png", plt)  # tight layout, one draw
 
 
 def headline(summ: dict) -> str:
