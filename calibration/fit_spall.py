@@ -148,7 +148,10 @@ def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, 
         return _fit_lm(problem, z, max_iter, tol, log, t0)
     else:
         raise ValueError(f"optimizer {optimizer!r}: expected lbfgs, adam or lm")
-    state = opt.init(z)
+    # strongly typed state: opt.init's scalars are weakly typed and come back
+    # strong from one update, which would trace and compile ``one`` (the
+    # checkpointed scan and its gradient, about a minute) a second time
+    state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=x.dtype), opt.init(z))
     prev = None
     for it in range(max_iter):
         z_new, state, value, grad = one(z, state)

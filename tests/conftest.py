@@ -53,13 +53,18 @@ def panov1d_f32():
 # ``pytest -n 2 --dist loadgroup`` (.ci/run) every test that uses one of these
 # goes to the same xdist worker, so the run is computed once instead of once per
 # worker (the default scheduler deals consecutive tests to alternate workers).
+# A module may list several fixtures (a tuple): a test goes to the group of the
+# first one it uses.
 SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mock_holt": "no_damage",
-               "test_fracture": "spall1d", "test_output_xdmf": "panov_dir", "test_damage_switches": "stretched"}
+               "test_fracture": "spall1d", "test_output_xdmf": "panov_dir", "test_damage_switches": "stretched",
+               "test_calibration_fit": "hard_025"}
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else None
-        name = SHARED_RUNS.get(module)
-        if name is not None and name in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.xdist_group(f"{module}::{name}"))
+        names = SHARED_RUNS.get(module, ())
+        for name in (names,) if isinstance(names, str) else names:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(f"{module}::{name}"))
+                break

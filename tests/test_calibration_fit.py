@@ -62,6 +62,7 @@ def test_gradients_match_central_differences(coarse_model):
         assert g[i] == pytest.approx(fds[i], rel=0.02), (i, g[i], fds[i])
 
 
+@pytest.mark.xdist_group("test_fracture::spall1d")  # the worker that has the hard run (session cache)
 def test_smooth_model_tends_to_the_hard_model():
     """The differentiable mode converges to the hard model as width -> 0:
     RMS difference of the pmma_3 trace over [3, 9] µs, as a fraction of the
@@ -98,7 +99,8 @@ def twin(tmp_path_factory):
     generates the trace (Σ = 1.2 GPa, D_crit = 0.007 cm, offset 0.3 µs, 2 ns
     sampling, 2 % noise); the smooth model at 0.1 mm (2× coarser) fits it
     with L-BFGS from Σ = 0.8 GPa, D_crit = 0.012 cm, t_shift = 0 (capped at
-    12 iterations), and a 2 × 2 landscape (its corners are the 4 × 4 grid's: the
+    6 iterations: measured, the loss is down 45× and the shift within
+    0.03 µs by then), and a 2 × 2 landscape (its corners are the 4 × 4 grid's: the
     output is tested, not its resolution; CI time, issue #10)."""
     from calibration.make_synthetic import generate
 
@@ -109,7 +111,7 @@ def twin(tmp_path_factory):
     # (optax/_src/transform.py, _precondition_by_lbfgs), which the suite's
     # strict promotion refuses: standard promotion for the fit only
     with jax.numpy_dtype_promotion("standard"):
-        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=12, landscape_n=2,
+        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=6, landscape_n=2,
                                 init={"t_shift": 0.0}, log=lambda *a: None)
     return d, out
 
@@ -173,14 +175,24 @@ def test_bad_window_is_refused_by_the_command(tmp_path, capsys):
     assert err.startswith("error:") and "window-after" in err, err
 
 
-def test_synthetic_generator_records_and_applies_its_softening():
+SYNTH_KW = dict(spacing=0.25, noise=0.0, dt_sample=0.01)
+
+
+@pytest.fixture(scope="module")
+def hard_025():
+    """The generator's default (hard) trace at 0.25 mm, noise-free: the
+    baseline of the two generator tests below (one run; CI time, issue #10)."""
+    from calibration.make_synthetic import generate
+    return generate(**SYNTH_KW)
+
+
+def test_synthetic_generator_records_and_applies_its_softening(hard_025):
     """``make_synthetic --softening``: the header names it and the trace is
     the run with it (the pull-back of a reference-softening run differs from
     the default's; measured at 0.025 mm: minimum 0.651 against 0.575 GPa)."""
     from calibration.make_synthetic import generate
-    kw = dict(spacing=0.25, noise=0.0, dt_sample=0.01)
-    t, y, h = generate(**kw)
-    t2, y2, h2 = generate(softening="reference", **kw)
+    t, y, h = hard_025
+    t2, y2, h2 = generate(softening="reference", **SYNTH_KW)
     assert "damage_softening" not in h and h2["damage_softening"] == "reference"
     np.testing.assert_array_equal(t, t2)
     late = t > 4.0  # measured time: after the spall signal reaches the gauge
@@ -188,14 +200,13 @@ def test_synthetic_generator_records_and_applies_its_softening():
     np.testing.assert_allclose(y2[t < 2.0], y[t < 2.0], atol=1e-12)  # the pulse before any damage
 
 
-def test_synthetic_generator_records_and_applies_its_width():
+def test_synthetic_generator_records_and_applies_its_width(hard_025):
     """``make_synthetic --width``: the header says which damage mode made the
     trace, and the differentiable generator differs from the hard one only
     once damage has started (before it, the same run to round-off)."""
     from calibration.make_synthetic import generate
-    kw = dict(spacing=0.25, noise=0.0, dt_sample=0.01)
-    t, y, h = generate(**kw)
-    t2, y2, h2 = generate(width=0.02, **kw)
+    t, y, h = hard_025
+    t2, y2, h2 = generate(width=0.02, **SYNTH_KW)
     assert h["damage_mode"] == "hard" and h2["damage_mode"] == "differentiable, width 0.02"
     late = t > 4.0
     assert np.max(np.abs(y2[late] - y[late])) > 1e-4 * np.max(y)

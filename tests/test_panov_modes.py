@@ -33,14 +33,18 @@ def test_float32_agrees_with_float64(panov1d, panov1d_f32):
 
 @pytest.mark.slow
 def test_resolution_convergence(panov1d):
-    """1×, 2×, 4× spacing: the pmma_3 trace converges — the difference to the
-    4× trace shrinks with resolution (measured numbers in README)."""
+    """0.1, 0.05 (the default), 0.025 mm: the pmma_3 trace converges — the
+    difference to the finest trace shrinks with resolution, and the default
+    is within 5 % RMS of it.  (It was 0.05 / 0.025 / 0.0125 mm; one level
+    coarser for CI time, issue #10, the 0.0125 mm run being 4× the cost of
+    0.025 mm.  Measured: 0.1 mm 6.5 %, 0.05 mm 3.0 % of the peak against
+    0.025 mm.)"""
+    r_half = panov_run(1, sph__spacing=0.1, run__t_end=8.5)
     r2 = panov_run(1, sph__spacing=0.025, run__t_end=8.5)
-    r4 = panov_run(1, sph__spacing=0.0125, run__t_end=8.5)
-    d1, d2 = _window_rms(r4, panov1d), _window_rms(r4, r2)
-    print(f"RMS vs 4x: 1x {d1:.4f}, 2x {d2:.4f} (of peak)")
-    assert d2 < d1
-    assert d2 < 0.05
+    d_half, d1 = _window_rms(r2, r_half), _window_rms(r2, panov1d)
+    print(f"RMS vs 0.025 mm: 0.1 mm {d_half:.4f}, 0.05 mm {d1:.4f} (of peak)")
+    assert d1 < d_half
+    assert d1 < 0.05
 
 
 @pytest.mark.slow
@@ -55,6 +59,7 @@ def test_2d_unconstrained_matches_1d(panov1d):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("panov_damage_1d_0.1mm")  # shares the 1-D run with the 3-D test (one worker)
 def test_2d_with_damage_matches_1d():
     """Dimension consistency of the default damage law (issue #3 item 8):
     the unconstrained 2-D extrusion with Cochran–Banner damage reproduces the
@@ -73,15 +78,20 @@ def test_2d_with_damage_matches_1d():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("panov_damage_1d_0.1mm")
 def test_3d_with_damage_matches_1d():
-    """3-D extrusion (3 × 3 across between mirror planes, unconstrained) with
+    """3-D extrusion (2 × 2 across between mirror planes, unconstrained) with
     the default damage law: pmma_3 within 5 % RMS of the 1-D trace over
     [arrival, arrival + 6 µs].  This also covers issue #2's 3-D check: the
     first 2.4 µs of the window are the undamaged pulse.  (6 × 6 across:
-    2.9 %, 1704 s on this machine; 3 × 3 keeps CI short: 3.0 % at 0.05 mm.)
-    At 0.1 mm for 1-D and 3-D alike, as the 2-D test (measured 1.79 %)."""
+    2.9 %, 1704 s on this machine; 3 × 3: 3.0 % at 0.05 mm, 1.79 % at
+    0.1 mm.)  At 0.1 mm for 1-D and 3-D alike, as the 2-D test, and 2 × 2
+    across (1080 particles against 2430 for 3 × 3; CI time, issue #10):
+    measured 2.33 %, the same 5 % tolerance.  The mirror planes stay
+    normal-force-only, so the columns are still free to move transversely
+    (unconstrained): the check is the same dimension consistency."""
     r1 = panov_run(1, damage__model="cochran-banner", sph__spacing=COARSE_MM)
-    r3 = panov_run(3, damage__model="cochran-banner", run__t_end=9.2, extrusion__n_transverse=3,
+    r3 = panov_run(3, damage__model="cochran-banner", run__t_end=9.2, extrusion__n_transverse=2,
                    sph__spacing=COARSE_MM)
     rms = _window_rms(r1, r3, span=6.0)
     print(f"3-D vs 1-D with damage: {100 * rms:.2f} % RMS")

@@ -131,15 +131,17 @@ def test_johnson_cook_option_runs_and_heats():
     assert ep[np.argmax(T)] > 0.5 * ep.max()
 
 
-def test_reference_update_is_exact_at_the_reference_and_conserves():
+def test_reference_update_is_exact_at_the_reference_and_conserves(coarse):
     """``taylor.reference_update`` (``jaxsph.sph.rereference``).  An update
     at t = 0 rebuilds the same bonds (same count, padded slots masked), the
     same ghosts and correction matrices, so 40 steps from it agree with
-    total Lagrangian SPH to round-off (1e-10 of the largest displacement).
-    Then 1.6 mm to 12 µs with a low threshold (0.1, several updates): each
-    update keeps mass, momentum (no force jump: the wall takes the same
-    impulse) and the energy balance within 1 % (measured 0.50 % at this
-    coarse 1.6 mm, threshold 0.1), and the rod flattens."""
+    total Lagrangian SPH to round-off (1e-10 of the largest displacement;
+    at 1.6 mm).  Then the shared 0.8 mm run (threshold 0.3, measured 12
+    updates over 80 µs; it was a separate 1.6 mm run to 12 µs at threshold
+    0.1 with at least 3, CI time, issue #10): the strain relative to the last
+    reference stays below 1, and through all the updates the mass is exact
+    (1e-12), the energy balance closes within 1 % (measured 0.10 %;
+    ``test_energy_and_momentum`` holds it to 0.5 %) and the rod flattens."""
     from jaxsph.sph.rereference import max_log_stretch, rereference
     from jaxsph.time.scan import advance
 
@@ -153,9 +155,9 @@ def test_reference_update_is_exact_at_the_reference_and_conserves():
     scale = float(np.abs(np.asarray(a.state.u)).max())
     assert np.abs(np.asarray(a.state.u) - np.asarray(b.state.u)).max() < 1e-10 * scale
     assert np.abs(np.asarray(a.state.F) - np.asarray(b.state.F)).max() < 1e-10
-    res = api.simulate(api.set_config(cfg, "taylor.reference_update", 0.1))
+    res, _, _ = coarse
     assert res.sim.meta["n_reference_updates"] >= 3
     assert max_log_stretch(res.sim, res.sim.carry) < 1.0  # relative to the last reference
-    assert np.max(np.abs(res.energy_balance)) < 1e-2 * res.initial_energy  # measured 0.50 %
+    assert np.max(np.abs(res.energy_balance)) < 1e-2 * res.initial_energy  # measured 0.10 %
     assert float(np.sum(res.sim.geom.mass)) == pytest.approx(8.93 * math.pi * 0.32**2 * 3.24 / 4, rel=1e-12)
     assert measure(res.sim)["footprint_radius_mm"] > 1.3 * 3.2
