@@ -73,7 +73,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=27000)
     ap.add_argument("--dtype", default="float32,float64")
-    ap.add_argument("--contact", default="off,on")
+    ap.add_argument("--contact", default="off",
+                    help="off (default) or off,on; with contact on the blocked rebuild is a lax.map whose body "
+                         "the cost analysis counts once, so those bytes are a lower bound")
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--bandwidth", type=float, default=3.35e12, help="B/s (H100 SXM HBM3: 3.35e12)")
     ap.add_argument("--memory", type=float, default=80e9, help="device memory, B (H100: 80 GB)")
@@ -91,7 +93,8 @@ def main(argv=None) -> int:
             b = r["bytes_per_particle_step"]
             t = [1e6 * b / (a.bandwidth * f) for f in (1.0, 0.5, 0.25)]
             fits = a.memory / r["device_bytes_per_particle"]
-            print(f"| {dt} | {ct} | {r['N']} | {b:.3g} | {r['flops_per_particle_step']:.3g} | "
+            ct_label = ct if ct == "off" else "on (rebuild: one block counted)"
+            print(f"| {dt} | {ct_label} | {r['N']} | {b:.3g} | {r['flops_per_particle_step']:.3g} | "
                   f"{r['device_bytes_per_particle']:.3g} | {fits:.2g} | {t[0]:.3g} / {t[1]:.3g} / {t[2]:.3g} | "
                   f"{1e6 / t[1]:.3g} |", flush=True)
     return 0
