@@ -73,6 +73,7 @@ class Partition:
     n_ghost: int
     n_devices: int
     contact: str = "rows"
+    halos: str = "gspmd"
 
     @property
     def rows(self) -> int:
@@ -143,19 +144,27 @@ def _pad_positions(X, spacing, n_pad, walls, r_search):
     raise ValueError("no place clear of every wall for the padding particles; choose N divisible by the device count")
 
 
-def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple: int | None = None):
+def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple: int | None = None,
+          halos: str = "gspmd"):
     """``sim`` reordered (:func:`partition_order`, or ``order``), padded to a
     multiple of the device count and placed on the mesh (module docstring).
     The result is an ordinary :class:`~jaxsph.builder.Simulation` (run it with
     :func:`run`/:func:`advance`); ``sim.meta["partition"]`` is its
     :class:`Partition`.  ``pad_multiple`` pads N to a multiple of it
-    instead of the device count (a multiple of the device count; testing)."""
+    instead of the device count (a multiple of the device count; testing).
+    ``halos="explicit"``: the step runs under ``shard_map`` with static halos
+    (:mod:`jaxsph.halo`; ``sim.meta["halo"]`` its :class:`~jaxsph.halo.HaloPlan`);
+    ``"gspmd"``: the SPMD partitioner places the communication."""
     from .time.step import initial_contact_list
 
     if sim.geom.F0 is not None or float(sim.meta.get("reference_update", 0.0) or 0.0) > 0:
         raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
     if contact not in ("rows", "replicated"):
         raise ValueError(f"contact = {contact!r}: 'rows' or 'replicated'")
+    if halos not in ("explicit", "gspmd"):
+        raise ValueError(f"halos = {halos!r}: 'explicit' or 'gspmd'")
+    if halos == "explicit" and contact != "rows":
+        raise ValueError("halos = 'explicit' keeps the contact list's rows with their particles (contact = 'rows')")
     mesh = mesh_of(devices)
     k = mesh.devices.size
     n, G = sim.static.n, sim.static.n_ghost
@@ -253,10 +262,16 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     clist = initial_contact_list(state, geom, static, capacity=sim.carry.clist.idx.shape[1])
     clist = eqx.tree_at(lambda c: c.n_builds, clist, sim.carry.clist.n_builds)
     carry = type(sim.carry)(state=state, clist=clist, errors=sim.carry.errors, step=sim.carry.step)
-    part = Partition(perm=perm, n=n, n_pad=n_pad, n_ghost=G, n_devices=k, contact=contact)
+    part = Partition(perm=perm, n=n, n_pad=n_pad, n_ghost=G, n_devices=k, contact=contact, halos=halos)
     meta = dict(sim.meta)
     meta["partition"] = part
     meta["mesh"] = mesh
+    if halos == "explicit":
+        from . import halo
+
+        plan = halo.build(geom, static, part)
+        meta["halo"] = dataclasses.replace(plan, geom=jax.device_put(
+            plan.geom, NamedSharding(mesh, PartitionSpec("p"))))
     out = dataclasses.replace(sim, carry=carry, geom=geom, static=static, meta=meta)
     return place(out)
 
@@ -350,6 +365,15 @@ def advance_for(sim):
     """An ``advance`` with :func:`jaxsph.time.scan.advance`'s signature for
     the driver (``driver.run(..., advance=advance_for(sim))``)."""
     part, mesh = sim.meta["partition"], sim.meta["mesh"]
+    if part.halos == "explicit":
+        from . import halo
+
+        plan = sim.meta["halo"]
+
+        def adv_x(carry, params, geom, static, n_outer, n_inner, **kw):
+            return halo.advance(carry, params, static, n_outer, n_inner, plan=plan, mesh=mesh,
+                                npad=part.n + part.n_pad, **kw)
+        return adv_x
 
     def adv(carry, params, geom, static, n_outer, n_inner, **kw):
         return advance(carry, params, geom, static, n_outer, n_inner, partition=part, mesh=mesh, **kw)
@@ -413,7 +437,7 @@ class _WriterProxy:
 
 
 def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", order=None, pad_multiple=None,
-        writer=None, checkpoint=None, start=None, **kw):
+        halos: str = "gspmd", writer=None, checkpoint=None, start=None, **kw):
     """:func:`jaxsph.time.driver.run` on ``devices`` (an int, a list, None:
     all): :func:`shard`, run, and the :class:`~jaxsph.time.driver.Result`
     with ``res.sim`` in the original order (:func:`unshard`).  ``writer``
@@ -423,7 +447,7 @@ def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", orde
     original = sim
     if start is not None:
         sim = dataclasses.replace(sim, carry=start[0])
-    s = shard(sim, devices, contact=contact, order=order, pad_multiple=pad_multiple)
+    s = shard(sim, devices, contact=contact, order=order, pad_multiple=pad_multiple, halos=halos)
     part = s.meta["partition"]
     if start is not None:
         start = (s.carry,) + tuple(start[1:])

@@ -93,6 +93,8 @@ class Geometry(eqx.Module):
     F0: jax.Array | None = None  # [N, d, d] total deformation gradient at the last update
     u_ref: jax.Array | None = None  # [N, d] cm, displacement at the last update
     V00: jax.Array | None = None  # [N] original reference volumes (the internal energy is per original volume)
+    # --- explicit halos (None: unsharded or GSPMD; jaxsph.halo): one shard's view, extended arrays [own; halo; ghosts] ---
+    halo: object = None
 
 
 class Static(eqx.Module):
@@ -112,6 +114,7 @@ class Static(eqx.Module):
     hash_size: int = eqx.field(static=True, default=1024)
     gauge_fields: tuple = eqx.field(static=True, default=())
     lock_transverse: bool = eqx.field(static=True, default=False)
+    axis_name: str | None = eqx.field(static=True, default=None)  # the shard_map axis of an explicit-halo run
 
     @property
     def n_ext(self) -> int:

@@ -114,7 +114,8 @@ class CochranBannerNonlocal(AbstractGrowthLaw):
         # every bond's stretch rate, damaged or not, so a crack's opening is
         # seen after (1 - D) has removed the bond from its particles' F
         wdot_p = self.opening_rate(b)
-        wdot = 0.5 * (wdot_p[:, None] + jnp.concatenate([wdot_p, wdot_p[b.ghost_src]])[b.nbr])
+        wdot_h = wdot_p if b.halo is None else jnp.concatenate([wdot_p, b.halo.exchange(wdot_p)])
+        wdot = 0.5 * (wdot_p[:, None] + jnp.concatenate([wdot_h, wdot_h[b.ghost_src]])[b.nbr])
         S = S + g * wdot * b.dt
         D = D + g * b.dt * pow23(wdot / b.c, width) * b.c / self.d_crit
         return D, S

@@ -98,6 +98,7 @@ class BondFields(NamedTuple):
     V0e: jax.Array
     spacing: jax.Array
     ghost_src: jax.Array
+    halo: object = None  # one shard of an explicit-halo run (jaxsph.halo): extend through it
 
     def dcb(self):
         """Thesis opening ``D_CB = max(dV/A, 0)``, ``dV = Δt/2 (V_i tr d_i + V_j tr d_j)``."""

@@ -153,4 +153,4 @@ class BondDamage(AbstractDamage):
         return BondFields(l=l, lprev=lprev, dl=jnp.maximum(l - lprev, 0.0), dt=dt, V=V, Ve=extend_scalar(V, geom),
                           trd=trd, trde=extend_scalar(trd, geom), A=self.area.of(geom, st.D.shape), c=c,
                           nbr=geom.nbr, mask=geom.mask, w0=geom.w0, V0e=geom.V0, spacing=geom.spacing[: static.n],
-                          ghost_src=geom.ghost_src)
+                          ghost_src=geom.ghost_src, halo=getattr(geom, "halo", None))

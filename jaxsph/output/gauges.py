@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 from typing import Callable, NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from ..damage.base import particle_damage
@@ -55,6 +56,12 @@ def _velocity(state, geom, params, static, *, axis):
 
 def _density(state, geom, params, static):
     """Current density ``ρ0 / det F``, ``ρ0`` of each particle's material."""
+    h = getattr(geom, "halo", None)
+    if h is not None:  # one shard (jaxsph.halo): material per row
+        rho0 = jnp.zeros_like(state.p)
+        for _, _, mi in static.body_slices:
+            rho0 = jnp.where(h.mat == mi, params.materials[mi].rho0, rho0)
+        return rho0 / det(state.F)
     rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
                             for a_, b, mi in static.body_slices])
     return rho0 / det(state.F)
@@ -104,7 +111,8 @@ def gauge_values(state, geom, params, static):
     for g, name in enumerate(static.gauge_fields):
         f = particle_field(name, state, geom, params, static)
         vals.append(jnp.sum(f[geom.gauge_idx[g]] * geom.gauge_w[g]))
-    return jnp.stack(vals)
+    ax = getattr(static, "axis_name", None)  # one shard (jaxsph.halo): its rows' part of each gauge
+    return jnp.stack(vals) if ax is None else jax.lax.psum(jnp.stack(vals), ax)
 
 
 def _toml(v) -> str:

@@ -160,7 +160,9 @@ def partner_values(a, geom):
     """``a[partner_row, partner_slot]``: the value at the bond's other copy,
     for a per-bond array ``a [N, K, ...]`` (one gather by a flat index; the
     bond table's indices are in bounds, padding included)."""
-    n, k = geom.partner_row.shape
+    if getattr(geom, "halo", None) is not None:  # one shard (jaxsph.halo): partner rows index [own; halo]
+        a = jnp.concatenate([a, geom.halo.exchange(a)])
+    n, k = a.shape[:2]
     idx_t = geom.partner_row.dtype if n * k < 2**31 else jnp.int64
     flat = geom.partner_row.astype(idx_t) * k + geom.partner_slot.astype(idx_t)
     return a.reshape((n * k,) + a.shape[2:]).at[flat].get(mode="promise_in_bounds", wrap_negative_indices=False)

@@ -68,23 +68,34 @@ def no_ghosts(d: int) -> GhostSet:
     return GhostSet(np.zeros(0, int), np.ones((0, d)), np.zeros((0, d)), np.zeros((0, d)))
 
 
+def _with_halo(a, geom):
+    """In one shard of an explicit-halo run (``geom.halo``, :mod:`jaxsph.halo`):
+    ``[own; halo]`` rows, the halo exchanged; otherwise ``a`` itself."""
+    h = getattr(geom, "halo", None)
+    return a if h is None else jnp.concatenate([a, h.exchange(a)])
+
+
 def extend_scalar(a, geom):
     """``[N] -> [Ne]``: append ghost copies."""
+    a = _with_halo(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src]])
 
 
 def extend_vector(a, geom):
     """``[N, d] -> [Ne, d]``: ghosts carry the reflected vector ``R a``."""
+    a = _with_halo(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src] * geom.ghost_sign])
 
 
 def extend_tensor(a, geom):
     """``[N, d, d] -> [Ne, d, d]``: ghosts carry ``R a R``."""
     sg = geom.ghost_sign
+    a = _with_halo(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src] * sg[:, :, None] * sg[:, None, :]])
 
 
 def extended_positions(x, geom):
-    if geom.ghost_src.shape[0] == 0:
+    if geom.ghost_src.shape[0] == 0 and getattr(geom, "halo", None) is None:
         return x
+    x = _with_halo(x, geom)
     return jnp.concatenate([x, x[geom.ghost_src] * geom.ghost_sign + geom.ghost_offset])

@@ -36,6 +36,7 @@ from ..solvers import tlsph
 from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
 from ..sph.linalg import det, deviator, inv, von_mises
+from ..halo import global_errors, gsum
 from .checks import Errors, check
 
 __all__ = ["Carry", "step", "forces", "leapfrog", "kinematics", "constitutive", "initial_contact_list"]
@@ -81,7 +82,9 @@ def step(carry: Carry, params, geom, static, f_ext=None):
         history=con.history,
     )
     errors = check(carry.errors, carry.step, dt, con.dt_stable, (lf.u, lf.v, con.s, con.p, con.E), static.n)
-    ke = 0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + lf.v**2))
+    if getattr(static, "axis_name", None) is not None:  # one shard (jaxsph.halo): the first violation of all
+        errors = global_errors(carry.errors, errors, static)
+    ke = gsum(0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + lf.v**2)), static)
     new = jax.tree_util.tree_map(lambda a, b: a if a is b else jnp.where(errors.failed, a, b), st, new)
     return Carry(state=new, clist=clist, errors=errors, step=carry.step + 1), (f.pe, ke)
 
@@ -121,15 +124,20 @@ def forces(st, bw, clist, params, geom, static):
     f_spring = jnp.zeros_like(x)
     f_damp = jnp.zeros_like(x)
     pe = jnp.zeros((), st.u.dtype)
-    if static.contact:
+    if static.contact and getattr(geom, "halo", None) is not None:  # one shard (jaxsph.halo)
+        from ..halo import contact_forces
+
+        fs, fd, pe_c, clist = contact_forces(st, bw, clist, params, geom, static, x)
+        f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
+    elif static.contact:
         clist = _rebuilt_contact_list(xe, clist, geom, static)
         active = _contact.active_pairs(clist, bw.broken | ~geom.mask, st.D if params.damage.contact_damage else None)
         fs, fd, pe_c = _contact_forces(st, xe, clist, active, params, geom, dim)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     fs, fd, pe_w = wall_force(x, st.v, geom, params.contact, dim)
-    f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_w
+    f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + gsum(pe_w, static)
 
-    K_s, G, rho0 = _material_moduli(params, static, st, J)
+    K_s, G, rho0 = _material_moduli(params, static, st, J, _mat(geom))
     f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
     total = fint + f_spring + f_damp + f_hg
     return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0), clist
@@ -196,9 +204,9 @@ def leapfrog(st, f: Forces, params, geom, static):
     v_mid = 0.5 * (st.v + v_new)
     # work of the constraint impulse m (v_new - v_free) at the mid-step velocity
     # (first order in Δt; ½ m (v_new² - v_free²) would add a spurious ½ m (Δt a)²)
-    w_bc = jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid)
-    w_diss = -dt * jnp.sum(f.damp * v_mid)
-    w_hg = -dt * jnp.sum(f.hourglass * v_mid)
+    w_bc = gsum(jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid), static)
+    w_diss = gsum(-dt * jnp.sum(f.damp * v_mid), static)
+    w_hg = gsum(-dt * jnp.sum(f.hourglass * v_mid), static)
     return Leapfrog(v_new, st.u + dt * v_new, w_bc, w_diss, w_hg)
 
 
@@ -274,7 +282,7 @@ def constitutive(st, kin: Kinematics, f: Forces, lost, params, geom, static):
         return (s1, ep1, E1, A1 + B1 * E1, *(h1.get(k, pt.history[k]) for k in names))
 
     out = _per_body(static, one, s_trial, st.eps_p, f.J, kin.J_new, kin.J_mid, st.E, st.p, q_new, dr, s,
-                    kin.J_new - f.J, *(st.history[k] for k in names))
+                    kin.J_new - f.J, *(st.history[k] for k in names), mat=_mat(geom))
     s_new, ep_new, E_new, p_new = out[:4]
     s_new = jnp.where(lost[:, None, None], 0.0, s_new)
     p_new = jnp.where(lost, jnp.maximum(p_new, 0.0), p_new)
@@ -309,20 +317,36 @@ def damage_work(st, kin: Kinematics, f: Forces, con: Constitutive, geom, static,
     dJ = kin.J_new - f.J
     dJ_motion = dt * kin.J_mid * jnp.trace(kin.d, axis1=-2, axis2=-1)
     pbar = 0.5 * (st.p + con.p) + con.q
-    return jnp.sum(jnp.where(changing, V0 * pbar * (dJ - dJ_motion), 0.0))
+    return gsum(jnp.sum(jnp.where(changing, V0 * pbar * (dJ - dJ_motion), 0.0)), static)
 
 
 # ---- helpers ------------------------------------------------------------------
 
-def _per_body(static, fn, *arrays):
-    """Apply ``fn(material_index, *slices)`` body by body and concatenate."""
+def _mat(geom):
+    """``[N]`` material index per row in one shard of an explicit-halo run, else None."""
+    h = getattr(geom, "halo", None)
+    return None if h is None else h.mat
+
+
+def _per_body(static, fn, *arrays, mat=None):
+    """Apply ``fn(material_index, *slices)`` body by body and concatenate.
+    With ``mat [N]`` (one shard, :mod:`jaxsph.halo`: a slab may cut a body)
+    every material of ``static.body_slices`` on all rows, selected per row."""
+    if mat is not None:
+        sel = None
+        for _, _, mi in static.body_slices:
+            o = fn(mi, *arrays)
+            m = mat == mi
+            sel = o if sel is None else tuple(jnp.where(m.reshape(m.shape + (1,) * (a.ndim - 1)), a, b)
+                                              for a, b in zip(o, sel))
+        return sel
     outs = []
     for start, stop, mi in static.body_slices:
         outs.append(fn(mi, *(a[start:stop] for a in arrays)))
     return tuple(jnp.concatenate(parts) for parts in zip(*outs))
 
 
-def _material_moduli(params, static, state, J):
+def _material_moduli(params, static, state, J, mat=None):
     """Per-particle ``(K_s, G, rho0)``."""
     names = tuple(state.history)
 
@@ -332,7 +356,7 @@ def _material_moduli(params, static, state, J):
         pt = MaterialPoint(eps_p=ep_, rate=jnp.zeros_like(ep_), J=J_, E=E_, p=p_, history=dict(zip(names, hist)))
         G = mat.strength.shear_modulus(pt)
         return K, G, jnp.broadcast_to(mat.rho0, J_.shape)
-    return _per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names))
+    return _per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names), mat=mat)
 
 
 def contact_search_radius(geom, static):
