@@ -69,11 +69,13 @@ def hlo(s, halos):
     npad = part.n + part.n_pad
     if halos == "explicit":
         plan = s.meta["halo"]
-        low = halo._advance.lower(s.carry, s.params, plan.geom, halo.local_static(s.static, plan), 1, 1, mesh, npad)
+        low = halo._advance.lower(halo.placed(s.carry, mesh, npad), s.params, plan.geom, halo.local_static(s.static, plan), 1, 1, mesh, npad)
     else:
         low = parallel._advance.lower(s.carry, s.params, s.geom, s.static, 1, 1, mesh, npad, part.contact)
     del jax
-    return collectives(low.lowered.compile().as_text())  # eqx.filter_jit: the jax.stages.Lowered inside
+    t0 = time.perf_counter()
+    text = low.lowered.compile().as_text()  # eqx.filter_jit: the jax.stages.Lowered inside
+    return collectives(text) + (time.perf_counter() - t0,)
 
 
 def timed(sim, k, halos, t_end):
@@ -118,9 +120,10 @@ def main(argv=None):
                   f"{plan.n_ghost_local} of {part.n_ghost}; contact {'on' if sim.static.contact else 'off'}")
             for halos in ("explicit", "gspmd"):
                 sk = s if halos == "explicit" else parallel.shard(sim, k, halos="gspmd")
-                counts, shapes = hlo(sk, halos)
+                counts, shapes, t_c = hlo(sk, halos)
                 txt = " ".join(f"{op} {counts[op]}" for op in OPS if counts[op])
-                print(f"  {halos:8s}: {txt or 'no collectives'}; all-gather results: {dict(shapes)}")
+                print(f"  {halos:8s}: {txt or 'no collectives'}; all-gather results: {dict(shapes)} "
+                      f"(compiled in {t_c:.1f} s)")
                 if a.time:
                     w, c = timed(sim, k, halos, a.time)
                     print(f"  {halos:8s}: {a.time} us run {w:.1f} s wall, {c:.1f} s CPU (load "

@@ -94,7 +94,9 @@ class HaloPlan:
     """The set-up's result: ``geom`` every shard's local geometry stacked on
     a leading axis ``[k, ...]``; ``halo_rows`` ``H`` (rows received per
     exchanged field and step, padding included), ``need`` the real need per
-    shard, ``n_ghost_local`` ``G_r`` (padded), ``materials`` present."""
+    shard, ``n_ghost_local`` ``G_r`` (padded), ``materials`` present;
+    ``ext_ids[r]`` the global extended index of each of shard ``r``'s
+    extended rows (padding: a row of its own)."""
 
     geom: object
     rows: int
@@ -102,6 +104,7 @@ class HaloPlan:
     need: tuple
     n_ghost_local: int
     materials: tuple
+    ext_ids: tuple = ()
 
 
 def gsum(x, static):
@@ -151,16 +154,16 @@ def build(geom, static, part) -> HaloPlan:
     mat = np.zeros(npad, np.int32)
     for a, b, mi in static.body_slices:
         mat[a:b] = mi
-    shards = [_one(g, r, R, npad, G, need, offsets, S, H, Gm, mat, k) for r in range(k)]
+    shards, ids = zip(*[_one(g, r, R, npad, G, need, offsets, S, H, Gm, mat, k) for r in range(k)])
     stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *shards)
     stacked = jax.tree_util.tree_map(jnp.asarray, stacked)
     real = tuple(int(sum(len(v) for v in nd[0].values())) for nd in need)
     return HaloPlan(geom=stacked, rows=R, halo_rows=H, need=real, n_ghost_local=Gm,
-                    materials=tuple(sorted({int(mi) for _, _, mi in static.body_slices})))
+                    materials=tuple(sorted({int(mi) for _, _, mi in static.body_slices})), ext_ids=ids)
 
 
 def _one(g, r, R, npad, G, need, offsets, S, H, Gm, mat, k):
-    """Shard ``r``'s local geometry (numpy leaves)."""
+    """Shard ``r``'s local geometry (numpy leaves) and its extended rows' global indices."""
     lo, hi = r * R, (r + 1) * R
     halo_ids = np.concatenate([_pad(need[r][0][o], S[o], lo) for o in offsets]) if offsets else np.zeros(0, int)
     gh = need[r][1]
@@ -197,7 +200,7 @@ def _one(g, r, R, npad, G, need, offsets, S, H, Gm, mat, k):
                                            ).astype(g.ghost_offset.dtype),
                gauge_idx=np.where(own, gi - lo, 0).astype(gi.dtype), gauge_w=np.where(own, gw, 0.0).astype(gw.dtype))
     out = eqx.tree_at(lambda t: [getattr(t, f) for f in new], g, list(new.values()))
-    return eqx.tree_at(lambda t: t.halo, out, halo, is_leaf=lambda x: x is None)
+    return eqx.tree_at(lambda t: t.halo, out, halo, is_leaf=lambda x: x is None), ext_ids
 
 
 def _row_fields(g):
@@ -344,10 +347,22 @@ def _advance(carry, params, gstack, static, n_outer: int, n_inner: int, mesh, np
     return eqx.combine(c_out, c_st), rec
 
 
+def placed(carry, mesh, npad: int):
+    """The carry in the shardings the sharded scan returns it in
+    (:func:`_carry_specs`): the carry that :func:`jaxsph.parallel.place`
+    made has the contact list's build positions on ``'p'`` when there are
+    no ghosts, which would cost an all-gather and a second compilation."""
+    from jax.sharding import NamedSharding
+
+    arr, rest = eqx.partition(carry, eqx.is_array)
+    arr = jax.device_put(arr, jax.tree_util.tree_map(lambda p: NamedSharding(mesh, p), _carry_specs(arr, npad)))
+    return eqx.combine(arr, rest)
+
+
 def advance(carry, params, static, n_outer: int, n_inner: int, *, plan: HaloPlan, mesh, npad: int,
             gauges_only: bool = False, checkpoint: bool = False):
     """:func:`jaxsph.time.scan.advance` with every shard stepping its own
     rows (:func:`jaxsph.time.step.step` on its local geometry, halos
     exchanged); ``static`` the sharded simulation's (made local here)."""
-    return _advance(carry, params, plan.geom, local_static(static, plan), n_outer, n_inner, mesh, npad,
-                    gauges_only=gauges_only, checkpoint=checkpoint)
+    return _advance(placed(carry, mesh, npad), params, plan.geom, local_static(static, plan), n_outer, n_inner, mesh,
+                    npad, gauges_only=gauges_only, checkpoint=checkpoint)

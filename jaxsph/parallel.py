@@ -20,16 +20,24 @@ devices=k)``, CLI ``--devices k``):
    placed with ``NamedSharding(Mesh(devices, ('p',)), PartitionSpec('p'))``;
    the ghosts (``[N + G]`` extended arrays), walls, gauges and ``Params`` are
    replicated.  The existing jitted step (:func:`jaxsph.time.step.step`) is
-   compiled for these shardings (:func:`advance`, which keeps the carry
-   sharded at every step with ``with_sharding_constraint``); the SPMD
-   partitioner inserts the collectives for the bond gathers ``x[nbr]`` that
-   cross a shard boundary (the halo) and for the global sums (energies,
+   run on them in one of two ways.  **Explicit halos** (``halos="explicit"``,
+   the default; :mod:`jaxsph.halo`): every shard steps its own rows under
+   ``jax.shard_map`` with a static halo (the remote rows its bonds read,
+   found at set-up and exchanged by ``ppermute``), its bond indices remapped
+   into ``[own; halo; ghosts]``, the global sums by ``psum``.  **GSPMD**
+   (``halos="gspmd"``): the step is compiled for these shardings
+   (:func:`advance`, which keeps the carry sharded at every step with
+   ``with_sharding_constraint``); the SPMD partitioner inserts the
+   collectives for the bond gathers ``x[nbr]`` that cross a shard boundary
+   (it all-gathers whole arrays) and for the global sums (energies,
    momentum, the CFL minimum).
 4. **Contact list.**  The list rows (``idx, valid, slot [N, C]``) are
    sharded with their particles (each shard holds the candidate partners of
    its own particles; ``contact="rows"``, the default) or replicated
-   (``contact="replicated"``).  The list is *built* from the gathered
-   positions (a hashed cell search over all particles).
+   (``contact="replicated"``, GSPMD only).  The list is *built* from the
+   gathered positions (a hashed cell search over all particles); with
+   explicit halos the contact force reads all-gathered positions and
+   velocities too (contact pairs are not known at set-up).
 
 Results equal the unsharded run to round-off: the per-particle sums run over
 the same bond slots in the same order; only global reductions (energies,
@@ -52,7 +60,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices"]
+__all__ = ["Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices",
+           "default_halos"]
 
 # Geometry fields indexed by real particle (leading axis N)
 _ROW_FIELDS = ("X", "mass", "nbr", "mask", "partner_row", "partner_slot", "nbr_sign", "dX", "grad0", "w0", "area0",
@@ -73,7 +82,7 @@ class Partition:
     n_ghost: int
     n_devices: int
     contact: str = "rows"
-    halos: str = "gspmd"
+    halos: str = "explicit"
 
     @property
     def rows(self) -> int:
@@ -84,6 +93,14 @@ class Partition:
         inv = np.empty(self.n, int)
         inv[self.perm] = np.arange(self.n)
         return inv
+
+
+def default_halos(contact: str) -> str:
+    """``"explicit"`` halos (:mod:`jaxsph.halo`) where they apply (the
+    contact list's rows with their particles), else ``"gspmd"``: the
+    explicit path equals the GSPMD one to round-off and ran 2-9x faster per
+    step on 2 and 4 host devices (README *Devices and ensembles*)."""
+    return "explicit" if contact == "rows" else "gspmd"
 
 
 def set_host_devices(k: int) -> None:
@@ -145,22 +162,25 @@ def _pad_positions(X, spacing, n_pad, walls, r_search):
 
 
 def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple: int | None = None,
-          halos: str = "gspmd"):
+          halos: str | None = None):
     """``sim`` reordered (:func:`partition_order`, or ``order``), padded to a
     multiple of the device count and placed on the mesh (module docstring).
     The result is an ordinary :class:`~jaxsph.builder.Simulation` (run it with
     :func:`run`/:func:`advance`); ``sim.meta["partition"]`` is its
     :class:`Partition`.  ``pad_multiple`` pads N to a multiple of it
     instead of the device count (a multiple of the device count; testing).
-    ``halos="explicit"``: the step runs under ``shard_map`` with static halos
-    (:mod:`jaxsph.halo`; ``sim.meta["halo"]`` its :class:`~jaxsph.halo.HaloPlan`);
-    ``"gspmd"``: the SPMD partitioner places the communication."""
+    ``halos="explicit"`` (the default with ``contact="rows"``): the step runs
+    under ``shard_map`` with static halos (:mod:`jaxsph.halo`;
+    ``sim.meta["halo"]`` its :class:`~jaxsph.halo.HaloPlan`); ``"gspmd"``
+    (the default with ``contact="replicated"``): the SPMD partitioner places
+    the communication."""
     from .time.step import initial_contact_list
 
     if sim.geom.F0 is not None or float(sim.meta.get("reference_update", 0.0) or 0.0) > 0:
         raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
     if contact not in ("rows", "replicated"):
         raise ValueError(f"contact = {contact!r}: 'rows' or 'replicated'")
+    halos = default_halos(contact) if halos is None else halos
     if halos not in ("explicit", "gspmd"):
         raise ValueError(f"halos = {halos!r}: 'explicit' or 'gspmd'")
     if halos == "explicit" and contact != "rows":
@@ -437,9 +457,10 @@ class _WriterProxy:
 
 
 def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", order=None, pad_multiple=None,
-        halos: str = "gspmd", writer=None, checkpoint=None, start=None, **kw):
+        halos: str | None = None, writer=None, checkpoint=None, start=None, **kw):
     """:func:`jaxsph.time.driver.run` on ``devices`` (an int, a list, None:
-    all): :func:`shard`, run, and the :class:`~jaxsph.time.driver.Result`
+    all): :func:`shard` (``halos``: ``"explicit"`` or ``"gspmd"``, default
+    :func:`default_halos`), run, and the :class:`~jaxsph.time.driver.Result`
     with ``res.sim`` in the original order (:func:`unshard`).  ``writer``
     and ``checkpoint`` see the original order too."""
     from .time import driver

@@ -17,6 +17,7 @@ Tolerances (measured: see README *Devices and ensembles*):
   impact speed (2.6e-5 of pmma_3's peak, README *Architecture*).
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -39,7 +40,8 @@ def rel(a, b):
 
 out = {"n_devices": len(jax.devices())}
 import time
-for dmg, ks in (("none", (2, 4)), ("bond", (4,))):
+# (damage, ((devices, halos), ...)): the explicit halos on every case, GSPMD on one of each
+for dmg, ks in (("none", ((2, "explicit"), (4, "explicit"), (2, "gspmd"))), ("bond", ((4, "explicit"), (4, "gspmd")))):
     cfg = api.config_for("panov", dim=1, sph__spacing="0.2 mm", run__t_end="7 us")
     if dmg == "none":
         cfg = api.set_config(cfg, "damage.model", "none")
@@ -47,16 +49,27 @@ for dmg, ks in (("none", (2, 4)), ("bond", (4,))):
     r0 = driver.run(sim, 7.0, 0.05)
     rng = np.random.default_rng(1)
     order = np.concatenate([a + rng.permutation(b - a) for a, b, _ in sim.static.body_slices])
-    for k in ks:
+    for k, halos in ks:
         t0 = time.perf_counter()
-        r = parallel.run(sim, 7.0, 0.05, devices=k, order=order)
-        print(dmg, k, "wall", time.perf_counter() - t0, "jit", r.jit_s, file=sys.stderr)
+        r = parallel.run(sim, 7.0, 0.05, devices=k, order=order, halos=halos)
+        print(dmg, k, halos, "wall", time.perf_counter() - t0, "jit", r.jit_s, file=sys.stderr)
         d = {"gauges": max(rel(r0.gauges[g], r.gauges[g]) for g in r0.gauges), "energy": rel(r0.energy, r.energy),
              "n": int(r.sim.static.n), "broken0": int(np.sum(np.asarray(r0.sim.state.D) >= 1)),
              "broken": int(np.sum(np.asarray(r.sim.state.D) >= 1))}
         for f in ("u", "v", "s", "p", "E", "D"):
             d[f] = rel(getattr(r0.sim.state, f), getattr(r.sim.state, f))
-        out[f"{dmg}_{k}"] = d
+        out[f"{dmg}_{k}_{halos}"] = d
+# the collectives of the explicit path's compiled block without particle contact (the bond path alone)
+sys.path.insert(0, "benchmarks")
+import halo as bench
+from jaxsph import halo
+cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "contact.enabled", False)
+s = parallel.shard(api.build(cfg), 2, halos="explicit")
+plan, npad = s.meta["halo"], s.static.n
+low = halo._advance.lower(halo.placed(s.carry, s.meta["mesh"], npad), s.params, plan.geom,
+                          halo.local_static(s.static, plan), 1, 1, s.meta["mesh"], npad)
+counts, shapes = bench.collectives(low.lowered.compile().as_text())
+out["hlo"] = {"counts": dict(counts), "all_gather": dict(shapes), "npad": npad, "halo_rows": plan.halo_rows}
 print("RESULT " + json.dumps(out))
 """
 
@@ -77,25 +90,69 @@ def test_four_host_devices(sharded):
     assert sharded["n_devices"] == 4
 
 
-@pytest.mark.parametrize("k", [2, 4])
-def test_sharded_equals_unsharded_no_damage(sharded, k):
-    d = sharded[f"none_{k}"]
+@pytest.mark.parametrize("case", ["2_explicit", "4_explicit", "2_gspmd"])
+def test_sharded_equals_unsharded_no_damage(sharded, case):
+    d = sharded[f"none_{case}"]
     assert d["n"] == 135  # the padding is removed from the result
     assert d["gauges"] < 1e-12 and d["energy"] < 1e-12, d
     for f in ("u", "v", "s", "p", "E"):
         assert d[f] < 1e-10, (f, d)
 
 
-def test_sharded_equals_unsharded_with_damage(sharded):
-    d = sharded["bond_4"]
+@pytest.mark.parametrize("halos", ["explicit", "gspmd"])
+def test_sharded_equals_unsharded_with_damage(sharded, halos):
+    d = sharded[f"bond_4_{halos}"]
     assert d["broken0"] > 0 and d["broken"] == d["broken0"], d  # the target spalls, the same bonds break
     assert d["gauges"] < 1e-6, d
 
 
-def test_partition_keeps_bodies_contiguous():
-    from jaxsph import api, parallel
+def test_explicit_halo_compiles_without_full_all_gather(sharded):
+    """The bond path under shard_map: the halo travels by collective-permute
+    (2 rows per shard for 1-D slabs), no all-gather of a particle array;
+    the only all-gathers are the CFL/NaN check's [k, 7] and [k, 2] rows."""
+    h = sharded["hlo"]
+    assert h["halo_rows"] == 2 and h["counts"].get("collective-permute", 0) > 0, h
+    for shape in h["all_gather"]:
+        assert str(h["npad"]) not in shape and shape.split("[")[1].startswith("2,"), h
 
-    sim = api.build(api.config_for("panov", dim=2, sph__spacing="0.5 mm", extrusion__n_transverse=2))
+
+@pytest.fixture(scope="module")
+def panov_2d():
+    from jaxsph import api
+
+    return api.build(api.config_for("panov", dim=2, sph__spacing="0.5 mm", extrusion__n_transverse=2))
+
+
+def test_halo_plan_remaps_bonds(panov_2d):
+    """Every shard's bonds and partner rows, read through its local numbering
+    [own; halo; ghosts], are the global table's (2-D with mirror ghosts, 4
+    shards); the halo is a small part of a slab."""
+    import jax
+    import numpy as np
+
+    from jaxsph import halo, parallel
+
+    s = parallel.shard(panov_2d, 1, pad_multiple=4)
+    part = dataclasses.replace(s.meta["partition"], n_devices=4)
+    plan = halo.build(s.geom, s.static, part)
+    g, R = s.geom, plan.rows
+    assert s.static.n_ghost > 0 and 0 < plan.halo_rows < R
+    for r in range(4):
+        lg = jax.tree_util.tree_map(lambda a: np.asarray(a[r]), plan.geom)
+        ids = plan.ext_ids[r]
+        assert len(ids) == R + plan.halo_rows + plan.n_ghost_local
+        assert np.array_equal(ids[np.asarray(lg.nbr)], np.asarray(g.nbr)[r * R:(r + 1) * R])
+        assert np.array_equal(ids[np.asarray(lg.partner_row)], np.asarray(g.partner_row)[r * R:(r + 1) * R])
+        gs = np.asarray(lg.ghost_src)[:np.sum(ids[R + plan.halo_rows:] >= s.static.n)]
+        n_gh = len(gs)  # the local ghosts' sources are the global ghosts' sources
+        gh = ids[R + plan.halo_rows:R + plan.halo_rows + n_gh] - s.static.n
+        assert np.array_equal(ids[gs], np.asarray(g.ghost_src)[gh])
+
+
+def test_partition_keeps_bodies_contiguous(panov_2d):
+    from jaxsph import parallel
+
+    sim = panov_2d
     order = parallel.partition_order(sim)
     for a, b, _ in sim.static.body_slices:
         assert sorted(order[a:b]) == list(range(a, b))
