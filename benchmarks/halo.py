@@ -4,7 +4,7 @@ and (``--time``) the wall and CPU time of a short run on each path.
 
 Usage (k host devices are made before JAX starts)::
 
-    .venv/bin/python benchmarks/halo.py --devices 2 4 [--dim 1 2 3] [--time]
+    .venv/bin/python benchmarks/halo.py --devices 2 4 [--dim 1 2 3] [--time T] [--sizes-only]
 
 Per case and device count it prints one line per path::
 
@@ -47,12 +47,12 @@ def collectives(text):
     return counts, shapes
 
 
-def case(dim, spacing, contact):
+def case(dim, spacing, contact, transverse=4):
     from jaxsph import api
 
     kw = dict(sph__spacing=spacing)
     if dim > 1:
-        kw["extrusion__n_transverse"] = 4
+        kw["extrusion__n_transverse"] = transverse
     cfg = api.config_for("panov", dim=dim, **kw)
     cfg = api.set_config(cfg, "damage.model", "none")
     if not contact:
@@ -96,6 +96,8 @@ def main(argv=None):
     ap.add_argument("--dim", type=int, nargs="+", default=[1])
     ap.add_argument("--spacing", default=None, help="default: 0.2 mm (1-D), 0.5 mm (2-D), 1 mm (3-D)")
     ap.add_argument("--no-contact", action="store_true")
+    ap.add_argument("--sizes-only", action="store_true", help="halo sizes only (no compilation)")
+    ap.add_argument("--transverse", type=int, default=4, help="particles across (2-D, 3-D; extrusion.n_transverse)")
     ap.add_argument("--time", type=float, default=0.0, help="also time a run to this many µs on each path")
     a = ap.parse_args(argv)
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={max(a.devices)}"
@@ -106,7 +108,7 @@ def main(argv=None):
 
     for dim in a.dim:
         spacing = a.spacing or {1: "0.2 mm", 2: "0.5 mm", 3: "1 mm"}[dim]
-        sim = case(dim, spacing, not a.no_contact)
+        sim = case(dim, spacing, not a.no_contact, a.transverse)
         if a.time:
             w, c = timed(sim, 1, "unsharded", a.time)
             print(f"panov {dim}-D N={sim.static.n} unsharded: {w:.1f} s wall, {c:.1f} s CPU "
@@ -118,7 +120,7 @@ def main(argv=None):
             print(f"panov {dim}-D N={part.n} (padded {npad}) k={k} R={plan.rows}: halo rows/shard {plan.halo_rows} "
                   f"(real need {list(plan.need)}) = {plan.halo_rows / plan.rows:.3f} N/k; ghosts/shard "
                   f"{plan.n_ghost_local} of {part.n_ghost}; contact {'on' if sim.static.contact else 'off'}")
-            for halos in ("explicit", "gspmd"):
+            for halos in () if a.sizes_only else ("explicit", "gspmd"):
                 sk = s if halos == "explicit" else parallel.shard(sim, k, halos="gspmd")
                 counts, shapes, t_c = hlo(sk, halos)
                 txt = " ".join(f"{op} {counts[op]}" for op in OPS if counts[op])
