@@ -98,8 +98,9 @@ class Partition:
 def default_halos(contact: str) -> str:
     """``"explicit"`` halos (:mod:`jaxsph.halo`) where they apply (the
     contact list's rows with their particles), else ``"gspmd"``: the
-    explicit path equals the GSPMD one to round-off and ran 2-9x faster per
-    step on 2 and 4 host devices (README *Devices and ensembles*)."""
+    explicit path equals the GSPMD one to round-off and used 2.2x and 8.8x
+    less CPU per warm run on 2 and 4 host devices (README *Devices and
+    ensembles*)."""
     return "explicit" if contact == "rows" else "gspmd"
 
 

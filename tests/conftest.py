@@ -57,7 +57,7 @@ def panov1d_f32():
 # first one it uses.
 SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mock_holt": "no_damage",
                "test_fracture": "spall1d", "test_output_xdmf": "panov_dir", "test_damage_switches": "stretched",
-               "test_calibration_fit": "hard_025", "test_parallel": "sharded", "test_ensemble": "ens",
+               "test_calibration_fit": "hard_025", "test_parallel": ("sharded", "panov_2d"), "test_ensemble": "ens",
                "test_multilevel": "tiny_3d"}
 
 # Work units (an xdist group, else a test id) that start first, longest first

@@ -28,6 +28,8 @@ from jax import lax
 
 from ..boundaries import contact as _contact
 from ..boundaries.walls import wall_force
+from ..halo import contact_forces as _halo_contact_forces
+from ..halo import global_errors, gsum
 from ..materials.eos.base import eos_bulk_modulus
 from ..materials.plasticity import radial_return
 from ..materials.point import MaterialPoint
@@ -36,7 +38,6 @@ from ..solvers import tlsph
 from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
 from ..sph.linalg import det, deviator, inv, von_mises
-from ..halo import global_errors, gsum
 from .checks import Errors, check
 
 __all__ = ["Carry", "step", "forces", "leapfrog", "kinematics", "constitutive", "initial_contact_list"]
@@ -125,9 +126,7 @@ def forces(st, bw, clist, params, geom, static):
     f_damp = jnp.zeros_like(x)
     pe = jnp.zeros((), st.u.dtype)
     if static.contact and getattr(geom, "halo", None) is not None:  # one shard (jaxsph.halo)
-        from ..halo import contact_forces
-
-        fs, fd, pe_c, clist = contact_forces(st, bw, clist, params, geom, static, x)
+        fs, fd, pe_c, clist = _halo_contact_forces(st, bw, clist, params, geom, static, x)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     elif static.contact:
         clist = _rebuilt_contact_list(xe, clist, geom, static)
