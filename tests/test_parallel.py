@@ -59,6 +59,18 @@ for dmg, ks in (("none", ((2, "explicit"), (4, "explicit"), (2, "gspmd"))), ("bo
         for f in ("u", "v", "s", "p", "E", "D"):
             d[f] = rel(getattr(r0.sim.state, f), getattr(r.sim.state, f))
         out[f"{dmg}_{k}_{halos}"] = d
+# a CFL violation: the explicit path's shards agree on the first one and report it as the unsharded run does
+# (the Panov order: at t = 0 the ratios of a body tie exactly and argmax takes the first row in either order)
+cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "damage.model", "none")
+sim = api.build(api.set_config(cfg, "run.dt", "0.1 us"))
+msgs = []
+for fn in (lambda: driver.run(sim, 0.5, 0.5), lambda: parallel.run(sim, 0.5, 0.5, devices=4)):
+    try:
+        fn()
+        msgs.append(None)
+    except driver.SimulationError as e:
+        msgs.append(str(e))
+out["cfl"] = msgs
 # the collectives of the explicit path's compiled block without particle contact (the bond path alone)
 sys.path.insert(0, "benchmarks")
 import halo as bench
@@ -104,6 +116,11 @@ def test_sharded_equals_unsharded_with_damage(sharded, halos):
     d = sharded[f"bond_4_{halos}"]
     assert d["broken0"] > 0 and d["broken"] == d["broken0"], d  # the target spalls, the same bonds break
     assert d["gauges"] < 1e-6, d
+
+
+def test_sharded_reports_the_same_cfl_violation(sharded):
+    unsharded, explicit = sharded["cfl"]
+    assert unsharded is not None and "CFL violated" in unsharded and explicit == unsharded
 
 
 def test_explicit_halo_compiles_without_full_all_gather(sharded):
