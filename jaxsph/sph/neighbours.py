@@ -316,6 +316,99 @@ def _jit_rows(x_ext, cells, order, hs, nbr, mask, r_search, n_real, capacity, ce
     return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), any(p[4] for p in parts))
 
 
+# A distance this close to r_search (relative) may round either way in XLA
+# (float32: a few ulps, ~3e-7): the pair search leaves such lists to `_rows`.
+_PAIRS_MARGIN = 1e-5
+
+
+def _bond_slots(nbr, mask, i, j, ne):
+    """The bond slot joining each pair ``(i, j)`` (``-1`` if none): the first
+    ``k`` with ``nbr[i, k] == j`` and ``mask[i, k]``, as ``_rows``' argmax."""
+    K = nbr.shape[1]
+    flat = np.flatnonzero(mask)  # row-major: by row, then slot
+    bkeys = (flat // K) * ne + nbr.reshape(-1)[flat].astype(np.int64)
+    if len(bkeys) > 1 and not np.all(bkeys[1:] > bkeys[:-1]):  # rows not sorted by partner (build_bonds sorts)
+        perm = np.argsort(bkeys, kind="stable")  # equal keys keep the lower slot first
+        bkeys, flat = bkeys[perm], flat[perm]
+    q = i.astype(np.int64) * ne + j
+    p = np.searchsorted(bkeys, q)
+    pc = np.minimum(p, max(len(bkeys) - 1, 0))
+    found = (p < len(bkeys)) & (bkeys[pc] == q) if len(bkeys) else np.zeros(len(q), bool)
+    return np.where(found, flat[pc] % max(K, 1), -1)
+
+
+def _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capacity, table_size):
+    """The jitted :func:`_rows`' list of rows ``0..n_real-1`` at full width
+    from one k-d tree pair query (2-D/3-D set-up; O(pairs), no ``[N, 3^d ×
+    cell_capacity]`` candidates): ``(i, j, slot, count)`` of the entries in
+    list order, or ``None`` where it could differ from ``_rows``' — a bucket
+    over ``cell_capacity`` (truncation, overflow) or a distance within
+    :data:`_PAIRS_MARGIN` of ``r_search`` (rounding); the caller then runs
+    ``_rows``.  Every other step is integer work: a row's candidates are the
+    buckets of its 3^d neighbour cells in offset order (a hash met again is
+    scanned once, at its first offset), each in hash-sorted order."""
+    from scipy.spatial import cKDTree
+
+    ne, d = x_ext.shape
+    m_off = 3 ** d
+    if n_real == 0 or ne * m_off * max(n_real, 1) >= 2 ** 62:
+        return None
+    if np.bincount(hs, minlength=table_size).max(initial=0) > cell_capacity:
+        return None
+    x = np.asarray(x_ext, np.float64)
+    r = float(r_search)
+    pairs = cKDTree(x).query_pairs(r * (1.0 + 10 * _PAIRS_MARGIN), output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    del pairs
+    dist = np.sqrt(sum((x[b, k] - x[a, k]) ** 2 for k in range(d)))
+    if np.any(np.abs(dist - r) <= _PAIRS_MARGIN * r):
+        return None
+    keep = dist < r
+    a, b = a[keep], b[keep]
+    # directed entries (row i real, partner j extended)
+    ra, rb = a < n_real, b < n_real
+    i = np.concatenate([a[ra], b[rb]])
+    j = np.concatenate([b[ra], a[rb]])
+    del a, b, ra, rb, dist, keep
+    off = cells[j].astype(np.int64) - cells[i]
+    if off.size and (off.min() < -1 or off.max() > 1):
+        return None
+    m0 = ((off + 1) * (3 ** np.arange(d - 1, -1, -1))).sum(axis=1)
+    del off
+    # the first offset of each row's neighbour cells with the same hash
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), np.int32)
+    first = np.empty((n_real, m_off), np.int8)
+    step = 1 << 15
+    for s in range(0, n_real, step):
+        hn = _hash_np(cells[s:min(s + step, n_real)][:, None, :] + offsets[None], table_size)
+        first[s:s + step] = np.argmax(hn[:, :, None] == hn[:, None, :], axis=2)
+    inv = np.empty(ne, np.int64)
+    inv[order] = np.arange(ne)
+    key = i * (m_off * ne) + first[i, m0].astype(np.int64) * ne + inv[j]
+    del first, m0, i, j
+    key.sort()
+    i = key // (m_off * ne)
+    j = order[key % ne].astype(np.int64)
+    del key
+    count = np.bincount(i, minlength=n_real)
+    return i, j, _bond_slots(nbr, mask, i, j, ne), count
+
+
+def _pairs_to_list(i, j, slot, count, n_real, capacity, idt):
+    """``(idx, valid, slot)`` of capacity ``capacity`` from :func:`_pairs_list`'s entries."""
+    rowptr = np.concatenate([[0], np.cumsum(count)])
+    col = np.arange(len(i)) - rowptr[i]
+    keep = col < capacity
+    i, c = i[keep], col[keep]
+    idx = np.broadcast_to(np.arange(n_real, dtype=idt)[:, None], (n_real, capacity)).copy()
+    valid = np.zeros((n_real, capacity), bool)
+    sl = np.full((n_real, capacity), -1, idt)
+    idx[i, c] = j[keep]
+    valid[i, c] = True
+    sl[i, c] = slot[keep]
+    return idx, valid, sl
+
+
 def build_contact_list_setup(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_capacity, table_size,
                              rows_per_chunk=1 << 14, x_build=None):
     """The contact list of the real particles ``0..n_real-1`` at set-up,
@@ -329,14 +422,21 @@ def build_contact_list_setup(x_ext, n_real, nbr, mask, r_search, *, capacity, ce
     cells, order, hs = _buckets_np(x_ext, r_search, table_size)
     rows_all = np.arange(n_real, dtype=_int_dtype())
     fixed = capacity if not callable(capacity) else None
-    if d == 1 or n_real <= _SETUP_ROWS_NUMPY:
+    pairs = _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capacity, table_size) \
+        if d > 1 else None
+    if pairs is None and (d == 1 or n_real <= _SETUP_ROWS_NUMPY):
         parts = []
         for a in range(0, n_real, rows_per_chunk):
             rows = rows_all[a:a + rows_per_chunk]
             parts.append(_candidates_np(x_ext, rows, cells, order, hs, r_search, cell_capacity, table_size))
         counts = [p[1].sum(axis=1) for p in parts]
         est = int(max((int(c.max()) for c in counts if c.size), default=0))
-    if d == 1:
+    if pairs is not None:  # 2-D/3-D, no bucket overflow, no distance near r_search: one pair query
+        count = pairs[3].astype(_int_dtype())
+        cap = fixed if fixed is not None else int(capacity(int(count.max())))
+        idx, valid, slot = _pairs_to_list(*pairs, n_real, cap, _int_dtype())
+        bucket_over = False
+    elif d == 1:
         cap = fixed if fixed is not None else int(capacity(est))
         lists = [_compact_np(rows_all[a:a + rows_per_chunk], p[0], p[1], nbr[a:a + rows_per_chunk],
                              mask[a:a + rows_per_chunk], cap) for a, p in zip(range(0, n_real, rows_per_chunk), parts)]
