@@ -217,7 +217,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         nbr=i32(table.nbr), mask=jax.device_put(table.mask), partner_row=i32(table.partner_row),
         partner_slot=i32(table.partner_slot), nbr_sign=jax.device_put(sign_e.astype(dtype)[table.nbr]),
         dX=f(table.dX), **{k: jax.device_put(v) for k, v in bond.items()},
-        L0=f(np.zeros((n, dim, dim))), gt0=f(np.zeros((n, table.K, dim))),
+        L0=_device(np.zeros((n, dim, dim), dtype), dtype), gt0=_device(np.zeros((n, table.K, dim), dtype), dtype),
         bc_mask=jax.device_put(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
@@ -351,23 +351,42 @@ def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region,
     out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), dtype)
            for k in ("grad0", "w0", "area0", "area_norm", "damage_region")}
     step = max(1, _ROW_CHUNK // max(K, 1))
-    for a in range(0, n, step):
-        rows = slice(a, min(n, a + step))
-        nbr, mask = table.nbr[rows], table.mask[rows]
+    put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
+
+    def start(rows):  # the chunk's compiled call, dispatched (it runs while the host finishes the last one)
+        nbr = table.nbr[rows]
         hij = 0.5 * (h[rows, None] + he[nbr])
         dXij = -table.dX[rows]  # X_i - X_j
-        rij = np.linalg.norm(table.dX[rows], axis=-1)
-        put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
-        g, w, area_norm = (np.asarray(a) for a in _kernel_values(kern, kernel, dim, put(dXij), put(hij), put(rij),
-                                                                   put(se[rows, None]), put(se[nbr])))
+        rij = _bonds.norm_last(table.dX[rows])
+        return _kernel_values(kern, kernel, dim, put(dXij), put(hij), put(rij), put(se[rows, None]), put(se[nbr]))
+
+    def finish(rows, res):
+        nbr, mask = table.nbr[rows], table.mask[rows]
+        g, w, area_norm = (np.asarray(a) for a in res)
         g = np.where(mask[..., None], g, 0.0)
         out["grad0"][rows] = g
         out["w0"][rows] = np.where(mask, w, 0.0)
-        out["area0"][rows] = V0[rows, None] * V0[nbr] * np.linalg.norm(g, axis=-1)
+        out["area0"][rows] = V0[rows, None] * V0[nbr] * _bonds.norm_last(g)
         out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
         out["damage_region"][rows] = (region[rows, None] & region_e[nbr] & mask).astype(float)
-    out["strength_scale"] = _strength_scale(table, n, scatter, seed).astype(dtype)
+
+    _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
+    out["strength_scale"] = _strength_scale(table, n, scatter, seed, dtype).astype(dtype, copy=False)
     return out
+
+
+def _pipelined(chunks, start, finish):
+    """``finish(c, start(c))`` for each chunk ``c`` in order, each chunk's
+    ``start`` (a dispatched compiled call) issued before the last chunk's
+    ``finish`` (host work): the two overlap on two cores."""
+    pending = None
+    for c in chunks:
+        res = start(c)
+        if pending is not None:
+            finish(*pending)
+        pending = (c, res)
+    if pending is not None:
+        finish(*pending)
 
 
 @_setup_jit(static_argnums=(0, 1, 2))
@@ -379,11 +398,11 @@ def _kernel_values(kern, kernel, dim, dXij, hij, rij, spacing_i, spacing_j):
             normalised_area(rij, hij, spacing_i, spacing_j, dim, kernel))
 
 
-def _strength_scale(table, n, scatter, seed):
+def _strength_scale(table, n, scatter, seed, dtype=np.float64):
     """Seeded per-bond multiplier of the spall strength (1 without scatter),
     the same on both copies of a bond."""
     if scatter <= 0:
-        return np.ones(table.mask.shape)
+        return np.ones(table.mask.shape, dtype)
     rng = np.random.default_rng(seed)
     raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
     # one value per bond: the copy in the lower (row, slot) position wins
@@ -424,15 +443,19 @@ def _reference_correction(geom, correction, dtype):
     # host views of the device arrays (slicing a device array compiles a program per shape)
     V0, nbr, dX, grad0, mask = (np.asarray(a) for a in (geom.V0, geom.nbr, geom.dX, geom.grad0, geom.mask))
     put = jax.device_put
-    for a in range(0, n, step):
-        rows = slice(a, min(n, a + step))
+
+    def start(rows):  # dispatched: runs while the host stores the last chunk
         g0 = put(grad0[rows])
         # tlsph.moment_matrix: the partner volumes times the 0/1 weights on the host (exact), the einsum
         # as op by op (one program; compiled with the rest of the stage it rounds otherwise: measured)
         M = _tl.moments(put(V0[nbr[rows]] * mask[rows].astype(dtype)), g0, put(dX[rows])) if correction else None
-        L, gt = _corrected_rows(correction, M, g0)
-        L0[rows] = np.asarray(L)
-        gt0[rows] = np.asarray(gt)
+        return _corrected_rows(correction, M, g0)
+
+    def finish(rows, res):
+        L0[rows] = np.asarray(res[0])
+        gt0[rows] = np.asarray(res[1])
+
+    _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
     return {"L0": jax.device_put(L0), "gt0": jax.device_put(gt0)}
 
 
@@ -493,11 +516,12 @@ def _initial_state(bodies, slices, materials, n, dim, K, dtype):
     # built on the host and transferred (jnp.zeros/full/broadcast_to compile one program per shape)
     f = lambda a: _device(a, dtype)  # noqa: E731
     z = f(np.zeros(()))
-    zeros = lambda *shape: f(np.zeros(shape))  # noqa: E731
+    zeros = lambda *shape: jax.device_put(np.zeros(shape, dtype))  # noqa: E731  (made in dtype: no float64 copy)
+    infs = lambda *shape: jax.device_put(np.full(shape, np.inf, dtype))  # noqa: E731
     state = State(
         t=z, u=zeros(n, dim), v=f(v0), s=zeros(n, dim, dim), p=f(p0), q=zeros(n), E=f(E0), eps_p=zeros(n),
         F=f(np.broadcast_to(np.eye(dim), (n, dim, dim))), d=zeros(n, dim, dim), D=zeros(n, K), flag=zeros(n, K),
-        S=zeros(n, K), t_break=f(np.full((n, K), np.inf)), l_touch=f(np.full((n, K), np.inf)),
+        S=zeros(n, K), t_break=infs(n, K), l_touch=infs(n, K),
         ledger=Ledger(z, z, z, z), history={k: f(v) for k, v in history.items()},
     )
     return state, v0

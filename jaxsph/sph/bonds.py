@@ -70,7 +70,7 @@ def _directed_pairs(X, Xe, h, he, body, be, kappa):
     keys = []
     for c in range(0, len(pairs), _CHUNK):
         a, b = pairs[c:c + _CHUNK, 0], pairs[c:c + _CHUNK, 1]
-        r = np.linalg.norm(Xe[b] - X[a], axis=1)
+        r = _norm(Xe, X, b, a)
         keep = (be[b] == body[a]) & (r < kappa * 0.5 * (h[a] + he[b]))
         a, b = a[keep], b[keep]
         real = b < n
@@ -79,6 +79,28 @@ def _directed_pairs(X, Xe, h, he, body, be, kappa):
     out = np.concatenate(keys) if keys else np.zeros(0, np.int64)
     out.sort()
     return out
+
+
+def norm_last(v):
+    """``np.linalg.norm(v, axis=-1)``, bit for bit (its sum over the small
+    last axis runs in order, ``(v0² + v1²) + v2²``), without its slow
+    strided reduce."""
+    s = v[..., 0] * v[..., 0]
+    for k in range(1, v.shape[-1]):
+        s += v[..., k] * v[..., k]
+    return np.sqrt(s, out=s)
+
+
+def _norm(Xe, X, b, a):
+    """``np.linalg.norm(Xe[b] - X[a], axis=1)``, bit for bit (its sum over
+    the small axis runs in order: ``(dx0² + dx1²) + dx2²``), without the
+    ``[M, d]`` gather and its slow strided reduce."""
+    s = None
+    for k in range(X.shape[1]):
+        dk = Xe[b, k] - X[a, k]
+        dk *= dk
+        s = dk if s is None else s + dk
+    return np.sqrt(s)
 
 
 def _transform_ids(d, ghosts, scale):
@@ -106,29 +128,78 @@ def _transform_ids(d, ghosts, scale):
 
 def _partner_slots(keys, rowptr, n, ne, src_e, tid, inv, ident):
     """Slot of each bond's partner copy in the partner's row: bond ``(i, e)``
-    with ``e = (s, R)`` has partner ``(s, (i, R⁻¹))``, found by a binary
-    search in row ``s`` (rows are sorted).  Returns ``(partner_row,
-    partner_slot)`` per bond (flat, in key order); raises ``RuntimeError``
-    naming the first bond without a partner copy."""
+    with ``e = (s, R)`` has partner ``(s, (i, R⁻¹))``.  Returns
+    ``(partner_row, partner_slot)`` per bond (flat, in key order); raises
+    ``RuntimeError`` naming the first bond without a partner copy.
+
+    Real partners (``e = s``): the partner of ``(i, s)`` is ``(s, i)``, the
+    ``t``-th real entry of row ``s`` where ``(i, s)`` is the ``t``-th entry of
+    column ``s`` (rows sorted: the real columns of a row come first and in
+    order), found by one transpose of the bond matrix (scipy's CSR → CSC,
+    a counting sort).  Ghost partners: a binary search in row ``s``
+    (:func:`_ghost_partner_slots`)."""
+    import scipy.sparse as sp
+
+    m = len(keys)
+    cols = (keys % ne).astype(np.int32)
+    counts = np.diff(rowptr)
+    prow = np.empty(m, np.int32)
+    pslot = np.empty(m, np.int32)
+    real = cols < n
+    idx_t = np.int64 if max(m, n) >= 2 ** 31 - 1 else np.int32
+    if real.all():
+        rk, rptr, rcols = np.arange(m, dtype=np.int64), rowptr, cols.astype(idx_t, copy=False)
+    else:  # the real-partner entries, as their own CSR (their rows' real columns, in order)
+        rk = np.flatnonzero(real)
+        rptr = np.concatenate([[0], np.cumsum(np.bincount(keys[rk] // ne, minlength=n))])
+        rcols = cols[rk].astype(idx_t, copy=False)
+    a = sp.csr_matrix((rk, rcols, rptr.astype(idx_t)), shape=(n, n))
+    a.has_sorted_indices = True  # (rows sorted by the keys: no check, no sort)
+    t = a.tocsc()  # column s: the bonds (i, s), i ascending
+    tptr, ti, tk = t.indptr.astype(np.int64), t.indices, t.data
+    del a, t
+    s = np.repeat(np.arange(n, dtype=np.int64), np.diff(tptr))  # column of each transposed entry
+    slot = np.arange(len(tk), dtype=np.int64) - tptr[s]  # its rank in the column = the partner's slot
+    # the partner (s, i) exists: column s holds as many bonds as row s has real partners, and slot t
+    # of row s holds i (real-real bonds are added in both directions: a check)
+    same = np.diff(tptr) == np.diff(rptr)
+    if not same.all():
+        r_ = int(np.argmin(same))
+        raise RuntimeError(f"particle {r_} has {int(np.diff(rptr)[r_])} real bond partners but is the partner of "
+                           f"{int(np.diff(tptr)[r_])}: bonds without a partner copy")
+    ok = cols[rowptr[s] + slot] == ti
+    if not ok.all():
+        bad = int(tk[np.argmin(ok)])
+        raise RuntimeError(f"bond ({int(keys[bad] // ne)}, {int(cols[bad])}) has no partner copy")
+    del ok
+    prow[tk], pslot[tk] = s, slot
+    del s, slot, ti, tk, tptr
+    ghost = np.flatnonzero(~real)
+    if len(ghost):
+        prow[ghost], pslot[ghost] = _ghost_partner_slots(keys, cols, ghost, rowptr, counts, n, ne, src_e, tid, inv,
+                                                         ident)
+    return prow, pslot
+
+
+def _ghost_partner_slots(keys, cols, which, rowptr, counts, n, ne, src_e, tid, inv, ident):
+    """Partner slots of the ghost-partner bonds ``which`` (flat positions in
+    key order): the mirror ghost of ``i`` found in the (source, transform)
+    table, then a binary search in row ``s``."""
     ntr = len(inv)
     tid_e = np.concatenate([np.full(n, ident, np.int64), tid[1:]])
     ekey = src_e * ntr + tid_e  # (source, transform) of each extended particle
     order = np.argsort(ekey, kind="stable")
     ekey_sorted = ekey[order]
-    cols = (keys % ne).astype(np.int32)
-    counts = np.diff(rowptr)
-    prow = np.empty(len(keys), np.int32)
-    pslot = np.empty(len(keys), np.int32)
+    prow = np.empty(len(which), np.int32)
+    pslot = np.empty(len(which), np.int32)
     steps = int(np.ceil(np.log2(max(int(counts.max(initial=1)), 1) + 1)))
-    for c in range(0, len(keys), _CHUNK):
-        i, e = keys[c:c + _CHUNK] // ne, cols[c:c + _CHUNK]
-        mirror, ok = i.copy(), np.ones(len(i), bool)
-        ghost = np.nonzero(e >= n)[0]  # real partners: the mirror of i is i itself
-        if len(ghost):
-            want = i[ghost] * ntr + inv[tid_e[e[ghost]]]
-            at = np.maximum(np.searchsorted(ekey_sorted, want, side="right") - 1, 0)  # the last of equal keys
-            ok[ghost] = (inv[tid_e[e[ghost]]] >= 0) & (ekey_sorted[at] == want)
-            mirror[ghost] = order[at]
+    for c in range(0, len(which), _CHUNK):
+        w = which[c:c + _CHUNK]
+        i, e = keys[w] // ne, cols[w]
+        want = i * ntr + inv[tid_e[e]]
+        at = np.maximum(np.searchsorted(ekey_sorted, want, side="right") - 1, 0)  # the last of equal keys
+        ok = (inv[tid_e[e]] >= 0) & (ekey_sorted[at] == want)
+        mirror = order[at]
         s = src_e[e]
         lo, hi = np.zeros(len(i), np.int64), counts[s]
         for _ in range(steps):  # first slot of row s whose partner is >= mirror
@@ -173,12 +244,11 @@ def build_bonds(
         )
     K = int(counts.max()) if n else 0
     rowptr = np.concatenate([[0], np.cumsum(counts)])
-    row = np.repeat(np.arange(n, dtype=np.int32), counts)
-    slot = (np.arange(len(keys)) - rowptr[row]).astype(np.int32)
+    # the padded arrays: a row's bonds fill its first slots, rows in order (a boolean fill is row-major:
+    # key order)
+    mask = np.arange(K, dtype=np.int32)[None, :] < counts[:, None]
     nbr = np.tile(np.arange(n, dtype=np.int32)[:, None], (1, K))
-    nbr[row, slot] = keys % ne
-    mask = np.zeros((n, K), bool)
-    mask[row, slot] = True
+    nbr[mask] = keys % ne
 
     scale = 1e-6 * max(float(np.ptp(Xe)) if Xe.size else 1.0, 1e-12)
     src_e = np.concatenate([np.arange(n), ghosts.src]).astype(np.int64)
@@ -187,20 +257,21 @@ def build_bonds(
     del keys
     prow = np.tile(np.arange(n, dtype=np.int32)[:, None], (1, K))
     pslot = np.zeros((n, K), np.int32)
-    prow[row, slot] = pr
-    pslot[row, slot] = ps
-    del pr, ps, row, slot
+    prow[mask] = pr
+    pslot[mask] = ps
+    del pr, ps
     return BondTable(nbr=nbr, mask=mask, partner_row=prow, partner_slot=pslot, dX=_bond_vectors(X, Xe, nbr, mask))
 
 
 def _bond_vectors(X, Xe, nbr, mask):
     """``dX [N, K, d] = X_j - X_i`` (0 on padding), row chunk by row chunk."""
     n, K = nbr.shape
-    dX = np.zeros((n, K, X.shape[1]))
+    dX = np.empty((n, K, X.shape[1]))
     step = max(1, _CHUNK // max(K, 1))
     for a in range(0, n, step):
         b = min(n, a + step)
-        dX[a:b] = np.where(mask[a:b, :, None], Xe[nbr[a:b]] - X[a:b, None, :], 0.0)
+        np.subtract(Xe[nbr[a:b]], X[a:b, None, :], out=dX[a:b])
+        dX[a:b][~mask[a:b]] = 0.0  # (padding: +0, as np.where(mask, ..., 0.0))
     return dX
 
 

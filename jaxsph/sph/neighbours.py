@@ -377,11 +377,18 @@ def _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capac
     del off
     # the first offset of each row's neighbour cells with the same hash
     offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), np.int32)
-    first = np.empty((n_real, m_off), np.int8)
-    step = 1 << 15
+    first = np.broadcast_to(np.arange(m_off, dtype=np.int8), (n_real, m_off))
+    step, dup_rows, dup_first = 1 << 16, [], []
     for s in range(0, n_real, step):
         hn = _hash_np(cells[s:min(s + step, n_real)][:, None, :] + offsets[None], table_size)
-        first[s:s + step] = np.argmax(hn[:, :, None] == hn[:, None, :], axis=2)
+        hs_ = np.sort(hn, axis=1)
+        dup = np.flatnonzero(np.any(hs_[:, 1:] == hs_[:, :-1], axis=1))  # rows whose cells share a hash (rare)
+        dup_rows.append(s + dup)
+        dup_first.append(np.argmax(hn[dup][:, :, None] == hn[dup][:, None, :], axis=2).astype(np.int8))
+    dup_rows = np.concatenate(dup_rows)
+    if len(dup_rows):
+        first = first.copy()
+        first[dup_rows] = np.concatenate(dup_first)
     inv = np.empty(ne, np.int64)
     inv[order] = np.arange(ne)
     key = i * (m_off * ne) + first[i, m0].astype(np.int64) * ne + inv[j]
