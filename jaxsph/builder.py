@@ -449,14 +449,34 @@ def _reference_correction(geom, correction, dtype):
         # tlsph.moment_matrix: the partner volumes times the 0/1 weights on the host (exact), the einsum
         # as op by op (one program; compiled with the rest of the stage it rounds otherwise: measured)
         M = _tl.moments(put(V0[nbr[rows]] * mask[rows].astype(dtype)), g0, put(dX[rows])) if correction else None
-        return _corrected_rows(correction, M, g0)
+        return _correction_rows(correction, M, g0)
 
-    def finish(rows, res):
-        L0[rows] = np.asarray(res[0])
-        gt0[rows] = np.asarray(res[1])
+    def finish(rows, L):
+        L0[rows] = np.asarray(L)
+        gt0[rows] = _matvec_np(L0[rows], grad0[rows])  # L g on the host (the same products and sums)
 
     _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
     return {"L0": jax.device_put(L0), "gt0": jax.device_put(gt0)}
+
+
+def _matvec_np(L, g):
+    """:func:`~jaxsph.solvers.tlsph.corrected_gradient` ``L_i g_ij`` in numpy:
+    :func:`~jaxsph.sph.linalg.matvec`'s column products summed in its order
+    (IEEE products and sums: its op-by-op bytes, ``tests/test_setup_stages.py``)."""
+    a = L[:, None]
+    out = a[..., :, 0] * g[..., 0, None]
+    for j in range(1, g.shape[-1]):
+        out += a[..., :, j] * g[..., j, None]
+    return out
+
+
+@_setup_jit(static_argnums=(0,))
+def _correction_rows(correction, M, grad0):
+    """``L = M⁻¹`` of a chunk of rows (:func:`_corrected_rows` without ``L g``)."""
+    from types import SimpleNamespace
+
+    part = SimpleNamespace(grad0=grad0)
+    return _tl.correction_from_moments(M) if correction else _tl.correction_matrix(part, None, False)
 
 
 @_setup_jit(static_argnums=(0,))

@@ -325,6 +325,18 @@ def _bond_slots(nbr, mask, i, j, ne):
     """The bond slot joining each pair ``(i, j)`` (``-1`` if none): the first
     ``k`` with ``nbr[i, k] == j`` and ``mask[i, k]``, as ``_rows``' argmax."""
     K = nbr.shape[1]
+    counts = mask.sum(axis=1)
+    if K and np.array_equal(mask, np.arange(K)[None, :] < counts[:, None]) and np.all(
+            (nbr[:, 1:] > nbr[:, :-1]) | ~mask[:, 1:]):
+        # build_bonds' rows: the bonds first, by partner: a binary search in row i (first slot >= j)
+        c = counts[i]
+        lo, hi = np.zeros(len(i), np.int64), c.astype(np.int64)
+        for _ in range(int(np.ceil(np.log2(K + 1)))):
+            mid = (lo + hi) // 2
+            go = (mid < hi) & (nbr[i, np.minimum(mid, K - 1)] < j)
+            lo, hi = np.where(go, mid + 1, lo), np.where(go, hi, mid)
+        found = (lo < c) & (nbr[i, np.minimum(lo, K - 1)] == j)
+        return np.where(found, lo, -1)
     flat = np.flatnonzero(mask)  # row-major: by row, then slot
     bkeys = (flat // K) * ne + nbr.reshape(-1)[flat].astype(np.int64)
     if len(bkeys) > 1 and not np.all(bkeys[1:] > bkeys[:-1]):  # rows not sorted by partner (build_bonds sorts)
@@ -370,10 +382,12 @@ def _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capac
     i = np.concatenate([a[ra], b[rb]])
     j = np.concatenate([b[ra], a[rb]])
     del a, b, ra, rb, dist, keep
-    off = cells[j].astype(np.int64) - cells[i]
-    if off.size and (off.min() < -1 or off.max() > 1):
-        return None
-    m0 = ((off + 1) * (3 ** np.arange(d - 1, -1, -1))).sum(axis=1)
+    m0 = np.zeros(len(i), np.int64)  # the offset of j's cell from i's, as its index in `offsets`
+    for k in range(d):
+        off = cells[j, k].astype(np.int64) - cells[i, k]
+        if off.size and (off.min() < -1 or off.max() > 1):
+            return None
+        m0 += (off + 1) * 3 ** (d - 1 - k)
     del off
     # the first offset of each row's neighbour cells with the same hash
     offsets = np.array(list(itertools.product((-1, 0, 1), repeat=d)), np.int32)
