@@ -12,6 +12,7 @@ strings and validation belong to the config boundary.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
 import math
@@ -196,6 +197,18 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         raise _thin_body(bodies, dim, symmetry_planes) or e from None
     se = np.concatenate([spacing, spacing[ghosts.src]])
     V0 = se**dim
+    static = Static(
+        dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=numerics.correction,
+        contact=particle_contact, contact_capacity=8, cell_capacity=_cell_capacity(se, numerics.contact_skin, dim),
+        contact_skin=numerics.contact_skin, hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))),
+        gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
+    )
+    # the contact list at t = 0, allocated from its occupancy with margin: host work that needs only the
+    # bonds, built on a second thread while this one computes the geometry (numpy and scipy release the GIL)
+    pool = concurrent.futures.ThreadPoolExecutor(1)
+    clist_job = pool.submit(_initial_contact_list, X, ghosts, se, table.nbr, table.mask, static, dtype,
+                            lambda max_count: max_count + max(8, int(0.5 * max_count)))
+    pool.shutdown(wait=False)
     # set-up data of the fracture model that depends on the reference configuration (nonlocal rows)
     damage = damage.prepare(X, V0[:n], body)
     rho_b = np.array([float(materials[b.material].rho0) for b in bodies])
@@ -228,15 +241,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
                     contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
     state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype)
-    static = Static(
-        dim=dim, n=n, n_ghost=ghosts.n, body_slices=tuple(slices), correction=numerics.correction,
-        contact=particle_contact, contact_capacity=8, cell_capacity=_cell_capacity(se, numerics.contact_skin, dim),
-        contact_skin=numerics.contact_skin, hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))),
-        gauge_fields=tuple(gg.field for gg in gauges), lock_transverse=numerics.lock_transverse,
-    )
-    # the contact list at t = 0, allocated from its occupancy with margin
-    clist = _initial_contact_list(X, ghosts, se, geom, static, dtype,
-                                  capacity=lambda max_count: max_count + max(8, int(0.5 * max_count)))
+    clist = clist_job.result()
     cap = int(clist.idx.shape[1])
     static = dataclasses.replace(static, contact_capacity=cap)
     carry = Carry(state=state, clist=clist, errors=Errors.none(dtype), step=_device(0, np.int32))
@@ -413,7 +418,7 @@ def _strength_scale(table, n, scatter, seed, dtype=np.float64):
     return np.where(table.mask, strength_scale, 1.0)
 
 
-def _initial_contact_list(X, ghosts, se, geom, static, dtype, capacity):
+def _initial_contact_list(X, ghosts, se, nbr, mask, static, dtype, capacity):
     """:func:`jaxsph.time.step.initial_contact_list` at ``u = 0``, built on the
     host (:func:`jaxsph.sph.neighbours.build_contact_list_setup`: the same
     list, the capacity from its exact occupancy ``capacity(max_count)``).
@@ -428,7 +433,7 @@ def _initial_contact_list(X, ghosts, se, geom, static, dtype, capacity):
         x = np.concatenate([x, x[ghosts.src] * ghosts.sign.astype(dt_) + ghosts.offset.astype(dt_)])
     lmax = se.astype(dt_).max()
     r = lmax + np.asarray(static.contact_skin, dt_) * lmax
-    return build_contact_list_setup(x, static.n, np.asarray(geom.nbr), np.asarray(geom.mask), r,
+    return build_contact_list_setup(x, static.n, np.asarray(nbr, np.int32), np.asarray(mask), r,
                                     capacity=capacity, cell_capacity=static.cell_capacity,
                                     table_size=static.hash_size, x_build=jax.device_put(x))
 
