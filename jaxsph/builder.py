@@ -373,7 +373,7 @@ def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region,
         out["w0"][rows] = np.where(mask, w, 0.0)
         out["area0"][rows] = V0[rows, None] * V0[nbr] * _bonds.norm_last(g)
         out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
-        out["damage_region"][rows] = (region[rows, None] & region_e[nbr] & mask).astype(float)
+        out["damage_region"][rows] = region[rows, None] & region_e[nbr] & mask  # (0/1 in dtype)
 
     _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
     out["strength_scale"] = _strength_scale(table, n, scatter, seed, dtype).astype(dtype, copy=False)

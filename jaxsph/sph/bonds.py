@@ -66,12 +66,19 @@ def _directed_pairs(X, Xe, h, he, body, be, kappa):
         return np.zeros(0, np.int64)
     # a hair beyond κ h_max: the tree's distances need not round like numpy's
     pairs = cKDTree(Xe).query_pairs(kappa * he.max() * (1.0 + 1e-9), output_type="ndarray")
-    pairs = pairs[pairs[:, 0] < n]  # a < b: the first end is the real one if either is
+    if ne > n:
+        pairs = pairs[pairs[:, 0] < n]  # a < b: the first end is the real one if either is
+    one_body = be.min() == be.max()
+    # one smoothing length: κ h_ij is one number (the same sum and products as per bond)
+    h_one = he.min() == he.max()
+    cut = kappa * 0.5 * (h[:1] + he[:1]) if h_one else None
     keys = []
     for c in range(0, len(pairs), _CHUNK):
         a, b = pairs[c:c + _CHUNK, 0], pairs[c:c + _CHUNK, 1]
         r = _norm(Xe, X, b, a)
-        keep = (be[b] == body[a]) & (r < kappa * 0.5 * (h[a] + he[b]))
+        keep = r < (cut if h_one else kappa * 0.5 * (h[a] + he[b]))
+        if not one_body:
+            keep &= be[b] == body[a]
         a, b = a[keep], b[keep]
         real = b < n
         keys += [a * ne + b, b[real] * ne + a[real]]
