@@ -17,6 +17,7 @@ partner copy of bond ``(i, e=(s, R))`` is bond ``(s, (i, R))`` — the
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 
 import numpy as np
@@ -257,6 +258,10 @@ def build_bonds(
     nbr = np.tile(np.arange(n, dtype=np.int32)[:, None], (1, K))
     nbr[mask] = keys % ne
 
+    # the bond vectors on a second thread while this one finds the partner copies (numpy releases the GIL)
+    pool = concurrent.futures.ThreadPoolExecutor(1)
+    dX_job = pool.submit(_bond_vectors, X, Xe, nbr, mask)
+    pool.shutdown(wait=False)
     scale = 1e-6 * max(float(np.ptp(Xe)) if Xe.size else 1.0, 1e-12)
     src_e = np.concatenate([np.arange(n), ghosts.src]).astype(np.int64)
     tid, inv, ident = _transform_ids(d, ghosts, scale)
@@ -267,7 +272,7 @@ def build_bonds(
     prow[mask] = pr
     pslot[mask] = ps
     del pr, ps
-    return BondTable(nbr=nbr, mask=mask, partner_row=prow, partner_slot=pslot, dX=_bond_vectors(X, Xe, nbr, mask))
+    return BondTable(nbr=nbr, mask=mask, partner_row=prow, partner_slot=pslot, dX=dX_job.result())
 
 
 def _bond_vectors(X, Xe, nbr, mask):
