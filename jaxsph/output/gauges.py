@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from ..damage.base import particle_damage
+from ..materials.material import body_material, per_body
 from ..sph.linalg import det
 
 __all__ = ["GaugeField", "GAUGE_TABLE", "GAUGE_FIELDS", "particle_field", "gauge_values", "gauge_units",
@@ -56,12 +57,9 @@ def _velocity(state, geom, params, static, *, axis):
 
 def _density(state, geom, params, static):
     """Current density ``ρ0 / det F``, ``ρ0`` of each particle's material."""
-    h = getattr(geom, "halo", None)
-    if h is not None:  # one shard (jaxsph.halo): material per row
-        rho0 = jnp.zeros_like(state.p)
-        for _, _, mi in static.body_slices:
-            rho0 = jnp.where(h.mat == mi, params.materials[mi].rho0, rho0)
-        return rho0 / det(state.F)
+    (rho0,) = per_body(static, lambda mi, p: (jnp.broadcast_to(params.materials[mi].rho0, p.shape),), state.p,
+                       mat=body_material(geom))
+    return rho0 / det(state.F)
     rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
                             for a_, b, mi in static.body_slices])
     return rho0 / det(state.F)

@@ -71,6 +71,7 @@ from jax import lax
 from ..materials.eos.base import eos_bulk_modulus
 from ..materials.eos.jwl import JWL
 from ..materials.explosive import Detonation, ProgrammedBurn, make_burn
+from ..materials.material import per_body
 from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector, extended_positions, make_ghosts
 from ..sph.kernels import AbstractKernel, make_kernel
@@ -288,11 +289,6 @@ class ULSimulation:
 
 # ---- per-material EOS -------------------------------------------------------
 
-def _per_body(static, fn, *arrays):
-    outs = [fn(mi, *(a[s:e] for a in arrays)) for s, e, mi in static.body_slices]
-    return tuple(jnp.concatenate(parts) for parts in zip(*outs))
-
-
 def sound_speed(st: ULState, params, geom, static):
     """``c [N]`` from the EOS: ``K_s = F (-J dp/dJ|_s)`` (burn fraction
     ``F``), ``c = sqrt(K_s/ρ)`` (cm/µs)."""
@@ -301,7 +297,7 @@ def sound_speed(st: ULState, params, geom, static):
     def f(mi, J_, E_, p_):
         return (eos_bulk_modulus(params.materials[mi].eos, J_, E_, p_),)
 
-    (K,) = _per_body(static, f, J, st.E, st.p)
+    (K,) = per_body(static, f, J, st.E, st.p)
     return jnp.sqrt(jnp.maximum(st.burn * K, 0.0) / st.rho)
 
 
@@ -423,7 +419,7 @@ def integrate(st: ULState, r: Rates, nl, params: ULParams, geom: ULGeometry, sta
         E1 = (E_ + W_ - 0.5 * p_ * dJ_ - 0.5 * F_ * A1 * dJ_) / (1.0 + 0.5 * F_ * B1 * dJ_)
         return E1, F_ * (A1 + B1 * E1)
 
-    E1, p1 = _per_body(static, eos, J1, st.E, st.p, dJ, W_visc, F1)
+    E1, p1 = per_body(static, eos, J1, st.E, st.p, dJ, W_visc, F1)
     w_stress = st.w_stress + dt * jnp.sum(geom.mass * de_stress)
     new = ULState(t=t1, x=x1, v=v_new, rho=rho1, E=E1, p=p1, burn=F1, h=h1, w_stress=w_stress)
     return Update(new, v_mid)

@@ -76,7 +76,7 @@ def _directed_pairs(X, Xe, h, he, body, be, kappa):
     keys = []
     for c in range(0, len(pairs), _CHUNK):
         a, b = pairs[c:c + _CHUNK, 0], pairs[c:c + _CHUNK, 1]
-        r = _norm(Xe, X, b, a)
+        r = pair_distance(Xe, X, b, a)
         keep = r < (cut if h_one else kappa * 0.5 * (h[a] + he[b]))
         if not one_body:
             keep &= be[b] == body[a]
@@ -99,7 +99,7 @@ def norm_last(v):
     return np.sqrt(s, out=s)
 
 
-def _norm(Xe, X, b, a):
+def pair_distance(Xe, X, b, a):
     """``np.linalg.norm(Xe[b] - X[a], axis=1)``, bit for bit (its sum over
     the small axis runs in order: ``(dx0² + dx1²) + dx2²``), without the
     ``[M, d]`` gather and its slow strided reduce."""

@@ -361,6 +361,8 @@ def _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capac
     scanned once, at its first offset), each in hash-sorted order."""
     from scipy.spatial import cKDTree
 
+    from .bonds import pair_distance
+
     ne, d = x_ext.shape
     m_off = 3 ** d
     if n_real == 0 or ne * m_off * max(n_real, 1) >= 2 ** 62:
@@ -372,7 +374,7 @@ def _pairs_list(x_ext, n_real, nbr, mask, r_search, cells, order, hs, cell_capac
     pairs = cKDTree(x).query_pairs(r * (1.0 + 10 * _PAIRS_MARGIN), output_type="ndarray")
     a, b = pairs[:, 0], pairs[:, 1]
     del pairs
-    dist = np.sqrt(sum((x[b, k] - x[a, k]) ** 2 for k in range(d)))
+    dist = pair_distance(x, x, b, a)
     if np.any(np.abs(dist - r) <= _PAIRS_MARGIN * r):
         return None
     keep = dist < r

@@ -31,6 +31,7 @@ from ..boundaries.walls import wall_force
 from ..halo import contact_forces as _halo_contact_forces
 from ..halo import global_errors, gsum
 from ..materials.eos.base import eos_bulk_modulus
+from ..materials.material import body_material, per_body
 from ..materials.plasticity import radial_return
 from ..materials.point import MaterialPoint
 from ..materials.thermal import plastic_work
@@ -136,7 +137,7 @@ def forces(st, bw, clist, params, geom, static):
     fs, fd, pe_w = wall_force(x, st.v, geom, params.contact, dim)
     f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + gsum(pe_w, static)
 
-    K_s, G, rho0 = _material_moduli(params, static, st, J, _mat(geom))
+    K_s, G, rho0 = _material_moduli(params, static, st, J, body_material(geom))
     f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
     total = fint + f_spring + f_damp + f_hg
     return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0), clist
@@ -280,8 +281,8 @@ def constitutive(st, kin: Kinematics, f: Forces, lost, params, geom, static):
             h1["temperature"] = mat.thermal.advance(pt.T, w_p, -q * dJ_, B1 * Jn, dJ_, Jm, mat.rho0)
         return (s1, ep1, E1, A1 + B1 * E1, *(h1.get(k, pt.history[k]) for k in names))
 
-    out = _per_body(static, one, s_trial, st.eps_p, f.J, kin.J_new, kin.J_mid, st.E, st.p, q_new, dr, s,
-                    kin.J_new - f.J, *(st.history[k] for k in names), mat=_mat(geom))
+    out = per_body(static, one, s_trial, st.eps_p, f.J, kin.J_new, kin.J_mid, st.E, st.p, q_new, dr, s,
+                    kin.J_new - f.J, *(st.history[k] for k in names), mat=body_material(geom))
     s_new, ep_new, E_new, p_new = out[:4]
     s_new = jnp.where(lost[:, None, None], 0.0, s_new)
     p_new = jnp.where(lost, jnp.maximum(p_new, 0.0), p_new)
@@ -321,30 +322,6 @@ def damage_work(st, kin: Kinematics, f: Forces, con: Constitutive, geom, static,
 
 # ---- helpers ------------------------------------------------------------------
 
-def _mat(geom):
-    """``[N]`` material index per row in one shard of an explicit-halo run, else None."""
-    h = getattr(geom, "halo", None)
-    return None if h is None else h.mat
-
-
-def _per_body(static, fn, *arrays, mat=None):
-    """Apply ``fn(material_index, *slices)`` body by body and concatenate.
-    With ``mat [N]`` (one shard, :mod:`jaxsph.halo`: a slab may cut a body)
-    every material of ``static.body_slices`` on all rows, selected per row."""
-    if mat is not None:
-        sel = None
-        for _, _, mi in static.body_slices:
-            o = fn(mi, *arrays)
-            m = mat == mi
-            sel = o if sel is None else tuple(jnp.where(m.reshape(m.shape + (1,) * (a.ndim - 1)), a, b)
-                                              for a, b in zip(o, sel))
-        return sel
-    outs = []
-    for start, stop, mi in static.body_slices:
-        outs.append(fn(mi, *(a[start:stop] for a in arrays)))
-    return tuple(jnp.concatenate(parts) for parts in zip(*outs))
-
-
 def _material_moduli(params, static, state, J, mat=None):
     """Per-particle ``(K_s, G, rho0)``."""
     names = tuple(state.history)
@@ -355,7 +332,7 @@ def _material_moduli(params, static, state, J, mat=None):
         pt = MaterialPoint(eps_p=ep_, rate=jnp.zeros_like(ep_), J=J_, E=E_, p=p_, history=dict(zip(names, hist)))
         G = mat.strength.shear_modulus(pt)
         return K, G, jnp.broadcast_to(mat.rho0, J_.shape)
-    return _per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names), mat=mat)
+    return per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names), mat=mat)
 
 
 def contact_search_radius(geom, static):
