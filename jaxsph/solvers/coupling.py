@@ -346,6 +346,7 @@ def advance_coupled(carry: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip, xs, n
 
 # ---- construction and driver ------------------------------------------------------------
 
+@eqx.filter_jit
 def _initial_cross_list(ul_st, x_tl, ulp, ulg, uls, tlg, n_tl, ip, xs, capacity):
     if xs.levels > 0:
         reach = _cross_reach(ul_st, ulg, uls, ulp, tlg, ip, n_tl)

@@ -453,6 +453,15 @@ def build_neighbours(x, h, kernel, geom, static, capacity=None, prev=None):
     return nl, r
 
 
+@eqx.filter_jit
+def build_neighbours_jit(x, h, kernel, geom, static, capacity=None):
+    """:func:`build_neighbours` as one compiled program, for the set-up and
+    the re-allocations between chunks (op by op, each of its operations
+    compiled a program of its own: ~30 ms each, hundreds per problem in the
+    test suite; issue #10)."""
+    return build_neighbours(x, h, kernel, geom, static, capacity)
+
+
 def _refresh(carry: ULCarry, kernel, geom, static):
     """Rebuild when the list may miss a pair: a pair interacts within
     ``κ h_ij ≤ κ max(h)``, two particles close by at most twice the largest
@@ -592,13 +601,14 @@ def build(X, spacing, materials, body_material=None, *, rho=None, velocity=None,
                       gradient=gradient if gradient is not None else PlainGradient(),
                       form=form if form is not None else VolumeForm(), burn=burn)
     # measure the neighbour occupancy at t = 0 and allocate with margin
-    nl, r_b = build_neighbours(st.x, st.h, kern, geom, static, capacity=4 * int(np.ceil((r_est / sp.min()) ** dim)) + 8)
+    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static,
+                                   capacity=4 * int(np.ceil((r_est / sp.min()) ** dim)) + 8)
     while bool(nl.overflow):
         static = dataclasses.replace(static, cell_capacity=2 * static.cell_capacity)
-        nl, r_b = build_neighbours(st.x, st.h, kern, geom, static, capacity=nl.idx.shape[1] * 2)
+        nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static, capacity=nl.idx.shape[1] * 2)
     need = int(nl.max_count)
     static = dataclasses.replace(static, capacity=need + max(4, need // 2))
-    nl, r_b = build_neighbours(st.x, st.h, kern, geom, static)
+    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static)
     if dt is None:
         c0 = np.asarray(sound_speed(st, params, geom, static))
         if burn is not None:

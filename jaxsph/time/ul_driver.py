@@ -53,7 +53,7 @@ def _reallocate(sim, start: ulsph.ULCarry, overflowed):
         st = dataclasses.replace(st, capacity=need + max(4, need // 2))
     else:
         st = dataclasses.replace(st, cell_capacity=2 * st.cell_capacity)
-    nl, r = ulsph.build_neighbours(start.state.x, start.state.h, sim.params.kernel, sim.geom, st)
+    nl, r = ulsph.build_neighbours_jit(start.state.x, start.state.h, sim.params.kernel, sim.geom, st)
     return st, ulsph.ULCarry(state=start.state, nl=nl, r_build=r, errors=start.errors, step=start.step)
 
 
