@@ -346,7 +346,7 @@ def advance_coupled(carry: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip, xs, n
 
 # ---- construction and driver ------------------------------------------------------------
 
-@eqx.filter_jit
+@eqx.filter_jit  # one program for the set-up and each re-allocation, not op by op (issue #10)
 def _initial_cross_list(ul_st, x_tl, ulp, ulg, uls, tlg, n_tl, ip, xs, capacity):
     if xs.levels > 0:
         reach = _cross_reach(ul_st, ulg, uls, ulp, tlg, ip, n_tl)
