@@ -312,9 +312,7 @@ def _advance(carry, params, gstack, static, n_outer: int, n_inner: int, mesh, np
              checkpoint: bool = False):
     from jax.sharding import PartitionSpec as P
 
-    from .output.gauges import gauge_values
-    from .time.scan import energies, momentum
-    from .time.step import step
+    from .time.scan import blocks
 
     c_arr, c_st = eqx.partition(carry, eqx.is_array)
     p_arr, p_st = eqx.partition(params, eqx.is_array)
@@ -322,21 +320,8 @@ def _advance(carry, params, gstack, static, n_outer: int, n_inner: int, mesh, np
 
     def body(c_arr, p_arr, g_arr):
         geom = jax.tree_util.tree_map(lambda a: a[0], eqx.combine(g_arr, g_st))
-        prm = eqx.combine(p_arr, p_st)
-
-        def inner(c, _):
-            return step(c, prm, geom, static)
-
-        def block(c, _):
-            c, (pes, kes) = lax.scan(inner, c, None, length=n_inner)
-            g = gauge_values(c.state, geom, prm, static)
-            if gauges_only:
-                return c, g
-            e = energies(c.state, kes[-1], pes[-1], geom)
-            e = e.at[1].set(lax.psum(e[1], AXIS))  # internal energy; the rest is summed in the step
-            return c, (c.state.t, g, e, lax.psum(momentum(c.state, geom), AXIS))
-        blk = jax.checkpoint(block) if checkpoint else block
-        c, rec = lax.scan(blk, eqx.combine(c_arr, c_st), None, length=n_outer)
+        c, rec = blocks(eqx.combine(c_arr, c_st), eqx.combine(p_arr, p_st), geom, static, n_outer, n_inner,
+                        gauges_only=gauges_only, checkpoint=checkpoint)
         return eqx.partition(c, eqx.is_array)[0], rec
 
     cspec = _carry_specs(c_arr, npad)

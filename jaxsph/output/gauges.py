@@ -60,9 +60,6 @@ def _density(state, geom, params, static):
     (rho0,) = per_body(static, lambda mi, p: (jnp.broadcast_to(params.materials[mi].rho0, p.shape),), state.p,
                        mat=body_material(geom))
     return rho0 / det(state.F)
-    rho0 = jnp.concatenate([jnp.broadcast_to(params.materials[mi].rho0, (b - a_,))
-                            for a_, b, mi in static.body_slices])
-    return rho0 / det(state.F)
 
 
 # internal units: Mbar, cm/µs, cm, g/cc, Mbar (energy per volume)

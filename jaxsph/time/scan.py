@@ -9,6 +9,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..allocator import keep_heap
+from ..halo import gsum
 from ..output.gauges import gauge_values
 from .step import Carry, step
 
@@ -19,15 +20,17 @@ ENERGY_COLUMNS = ("kinetic", "internal", "contact", "hourglass", "boundary_work"
 UNROLL_MAX = 8  # steps of a checkpointed block unrolled (compile time grows with it)
 
 
-def energies(state, ke, pe, geom):
+def energies(state, ke, pe, geom, static=None):
     """``[kinetic, internal, contact, hourglass, boundary_work, damage_work]``
     (:data:`ENERGY_COLUMNS`).  Kinetic energy is the mean of the half-step
     values around the last force evaluation, ``pe`` the contact potential
     there; ``contact`` = spring potential + damper dissipation; ``hourglass``
     = energy removed by hourglass forces; ``boundary_work`` = work done by
     boundary conditions; ``damage_work`` = energy released by bond damage
-    (:func:`jaxsph.time.step.damage_work`)."""
-    ie = jnp.sum((geom.V0[: state.E.shape[0]] if geom.V00 is None else geom.V00) * state.E)
+    (:func:`jaxsph.time.step.damage_work`).  With ``static`` of one shard
+    (:mod:`jaxsph.halo`) the internal energy is summed over the shards (the
+    other terms the step already summed)."""
+    ie = gsum(jnp.sum((geom.V0[: state.E.shape[0]] if geom.V00 is None else geom.V00) * state.E), static)
     led = state.ledger
     return jnp.stack([ke, ie, pe + led.contact_dissipated, led.hourglass_work, led.boundary_work, led.damage_work])
 
@@ -38,9 +41,9 @@ def total_energy(e):
     return e[..., :4].sum(-1) - e[..., 4] + e[..., 5]
 
 
-def momentum(state, geom):
-    """Total linear momentum ``[d]``."""
-    return jnp.sum(geom.mass[:, None] * state.v, axis=0)
+def momentum(state, geom, static=None):
+    """Total linear momentum ``[d]`` (over all shards with one shard's ``static``)."""
+    return gsum(jnp.sum(geom.mass[:, None] * state.v, axis=0), static)
 
 
 def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, gauges_only: bool = False,
@@ -70,6 +73,13 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, g
 @eqx.filter_jit
 def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
     """The jitted body of :func:`advance`."""
+    return blocks(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint)
+
+
+def blocks(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
+    """The scan of :func:`advance` (traced, not jitted): ``n_outer`` blocks of
+    ``n_inner`` steps, a record after each; also one shard's body under
+    ``shard_map`` (:mod:`jaxsph.halo`, whose ``static`` makes the records' sums global)."""
 
     def inner(c, _):
         return step(c, params, geom, static)
@@ -81,7 +91,7 @@ def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, chec
         g = gauge_values(c.state, geom, params, static)
         if gauges_only:
             return c, g
-        return c, (c.state.t, g, energies(c.state, kes[-1], pes[-1], geom), momentum(c.state, geom))
+        return c, (c.state.t, g, energies(c.state, kes[-1], pes[-1], geom, static), momentum(c.state, geom, static))
 
     body = jax.checkpoint(block) if checkpoint else block
     return lax.scan(body, carry, None, length=n_outer)
