@@ -9,7 +9,8 @@ at a time to 10 µs. After every step that changed D, it sums
 ``pe(x, D_new) - pe(x, D_old)`` at the new positions, and prints that sum next
 to the balance change over the same window.
 
-    python benchmarks/contact_activation.py [at]   # "at": contact.rest_length = at-damage
+    python benchmarks/contact_activation.py [KEY=VALUE ...]
+    # e.g. contact.rest_length=at-damage, run.dt=0.00125, sph.spacing=0.025
 """
 import jax, jax.numpy as jnp, numpy as np
 jax.config.update("jax_enable_x64", True)
@@ -19,7 +20,11 @@ from jaxsph.time.scan import advance, total_energy
 from jaxsph.time import step as S
 from jaxsph.boundaries import contact as C
 from jaxsph.sph.ghosts import extended_positions
-import sys; cfg = api.config_for("panov", dim=1, **({"contact__rest_length": "at-damage"} if len(sys.argv) > 1 else {}))
+import sys
+
+cfg = api.config_for("panov", dim=1)
+for kv in sys.argv[1:]:
+    cfg = api.set_config(cfg, *kv.split("=", 1))
 sim = api.build(cfg)
 res = driver.run(sim, 3.9, 0.5, progress=False)
 sim = res.sim; carry = sim.carry; g = sim.geom; p = sim.params; static = sim.static
