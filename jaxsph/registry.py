@@ -34,7 +34,8 @@ DAMAGE_LAWS = {
                                                                       length=f(r["damage.length"])),
 }
 # damage.initiation
-TRACTIONS = {"normal": lambda r, f: dmg.NormalTraction(), "thesis": lambda r, f: dmg.ThesisTraction()}
+TRACTIONS = {"normal": lambda r, f: dmg.NormalTraction(), "thesis": lambda r, f: dmg.ThesisTraction(),
+             "mean": lambda r, f: dmg.MeanStressTraction()}
 # damage.nonlocal_traction: wraps the traction of damage.initiation (averaging rows set by prepare)
 NONLOCAL_TRACTION = {False: lambda t, r, f: t,
                      True: lambda t, r, f: dmg.NonlocalTraction(inner=t, length=f(r["damage.length"]))}

@@ -231,3 +231,33 @@ def test_break_angular_cone(theta, within):
         assert np.any(np.abs(np.abs(ang[kept]) - np.degrees(np.arctan(0.5))) < 1e-6)
     else:
         assert np.all(nrm[i, broke, 0] > 0) and np.all(nrm[i, kept, 0] < 0) and kept.any()
+
+
+def test_initiation_mean_stress_ignores_deviator():
+    """``damage.initiation = mean``: T_i = −p_i, so T_ij = −(p_i + p_j)/2
+    (SPEC §5 with the mean stress as the end traction), whatever the bond's
+    direction and the deviatoric stress.  2-D: with shear τ = 2Σ and
+    tension −p = 0.9 Σ no bond flags (``normal`` flags the diagonals at
+    2.9 Σ); with a pressure varying along x from −0.5 Σ to −1.5 Σ the flags
+    equal ``−(p_i + p_j)/2 > Σ`` bond by bond (the partner's p through the
+    ghost map), and some bonds flag and some do not."""
+    sim = _build(2, model="linear", initiation="mean")
+    tgt = _target(sim)
+    _, flag, _ = _damage_step(sim, _loaded(sim, p=-0.9 * SIGMA, shear=2 * SIGMA))
+    assert np.all(flag == 0.0)
+    sim_n = _build(2, model="linear", initiation="normal")
+    _, flag_n, _ = _damage_step(sim_n, _loaded(sim_n, p=-0.9 * SIGMA, shear=2 * SIGMA))
+    assert (flag_n[tgt] == 1.0).any()
+
+    st = _loaded(sim)
+    X = np.asarray(sim.geom.X)[:, 0]
+    p = -SIGMA * (0.5 + (X - X.min()) / (X.max() - X.min()))
+    st = dataclasses.replace(st, p=jnp.asarray(p, st.p.dtype))
+    _, flag, _ = _damage_step(sim, st)
+    g = sim.geom
+    src = np.concatenate([np.arange(len(p)), np.asarray(g.ghost_src)])
+    pj = p[src][np.asarray(g.nbr)]
+    T = -0.5 * (p[:, None] + pj)
+    np.testing.assert_array_equal(flag[tgt] == 1.0, T[tgt] > SIGMA)
+    assert (flag[tgt] == 1.0).any() and (flag[tgt] == 0.0).any()
+    assert np.all(flag[~tgt] == 0.0)

@@ -17,14 +17,14 @@ from .breaks import Angular, BondBreak, MaximumDamage, NoBreak
 from .fragments import find_fragments, first_break_plane, fragments_of, mott_curve
 from .growth import (CochranBanner, CochranBannerThesis, CochranBannerTotal, CochranBannerVolume, Linear, ModA,
                      ModB)
-from .initiation import FlagGate, NormalTraction, ThesisTraction, TractionGate
+from .initiation import FlagGate, MeanStressTraction, NormalTraction, ThesisTraction, TractionGate
 from .model import BondDamage
 from .softening import Connectivity, ReferenceSoftening, StressSoftening
 
 __all__ = ["AbstractDamage", "NoDamage", "BondDamage", "BondWeights", "broken", "lost_particles", "particle_damage",
            "find_fragments", "first_break_plane", "fragments_of", "mott_curve",
            "Linear", "CochranBanner", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
-           "ModB", "NormalTraction", "ThesisTraction", "FlagGate", "TractionGate", "NormalisedArea",
+           "ModB", "NormalTraction", "ThesisTraction", "MeanStressTraction", "FlagGate", "TractionGate", "NormalisedArea",
            "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "Angular",
            "Connectivity", "StressSoftening", "ReferenceSoftening", "CochranBannerNonlocal", "NonlocalTraction",
            "nonlocal_mean", "nonlocal_weights"]

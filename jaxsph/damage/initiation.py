@@ -8,7 +8,14 @@ is history).  The traction models (``damage.initiation``):
 
 - :class:`NormalTraction` (default): ``T_i = n·σ_i·n``, the direct stress;
 - :class:`ThesisTraction`: the thesis' shortcut ``T_i = |σ_i n| sign((σ_i n)·n)``
-  (includes shear; ``sign(0) = 0``).
+  (includes shear; ``sign(0) = 0``);
+- :class:`MeanStressTraction` (``mean``): ``T_i = -p_i``, the mean stress
+  (hydrostatic tension) of the end particle, the same for every bond of a
+  particle.  Spall is void growth under hydrostatic tension, which is what
+  Cochran and Banner's law describes; the bond's direct stress
+  ``n·σ·n = -p + n·s·n`` also counts the deviatoric stress, which in a
+  uniaxial hoop stretch (an expanding ring) reaches the flow stress
+  ``2Y/√3`` (plane strain) at zero mean stress.
 
 The growth gate (``damage.growth``): :class:`FlagGate` (the thesis: a flagged
 bond grows whenever its law says) or :class:`TractionGate` (only while the
@@ -27,7 +34,10 @@ import abc
 import equinox as eqx
 import jax.numpy as jnp
 
-__all__ = ["AbstractTraction", "NormalTraction", "ThesisTraction", "AbstractGate", "FlagGate", "TractionGate"]
+from ..solvers.tlsph import at_bonds
+from ..sph.ghosts import extend_scalar, extend_tensor
+
+__all__ = ["AbstractTraction", "NormalTraction", "ThesisTraction", "MeanStressTraction", "AbstractGate", "FlagGate", "TractionGate"]
 
 
 def _end_vectors(sigma, sigma_e, nvec, nbr):
@@ -44,6 +54,12 @@ class AbstractTraction(eqx.Module):
     def stress(self, sigma):
         """The stress ``[N, d, d]`` the end tractions are taken from; default: ``σ`` itself."""
         return sigma
+
+    def bond_ends(self, state, geom, nvec):
+        """``(T_i, T_j)`` ``[N, K]`` of the bonds from the state (stress without
+        artificial viscosity); default: :meth:`ends` of :meth:`stress`."""
+        sigma = self.stress(state.cauchy(with_q=False))
+        return self.ends(sigma, extend_tensor(sigma, geom), nvec, geom.nbr)
 
     @abc.abstractmethod
     def ends(self, sigma, sigma_e, nvec, nbr):
@@ -65,6 +81,17 @@ class ThesisTraction(AbstractTraction):
             mag = jnp.sqrt(jnp.maximum(jnp.sum(sn * sn, -1), 1e-300))
             return mag * jnp.sign(jnp.sum(sn * nn, -1))
         return t(sn_i, nvec), t(sn_j, -nvec)
+
+
+class MeanStressTraction(AbstractTraction):
+    """``T_i = -p_i``: the end particle's mean stress (see the module docstring)."""
+
+    def bond_ends(self, state, geom, nvec):
+        m = -state.p
+        return jnp.broadcast_to(m[:, None], geom.mask.shape), at_bonds(extend_scalar(m, geom), geom)
+
+    def ends(self, sigma, sigma_e, nvec, nbr):  # pragma: no cover - bond_ends is used
+        raise NotImplementedError("MeanStressTraction needs the pressure: use bond_ends")
 
 
 class AbstractGate(eqx.Module):

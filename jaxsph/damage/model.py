@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from ..solvers.tlsph import at_bonds, partner_values
-from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector
+from ..sph.ghosts import extend_scalar, extend_vector
 from .area import AbstractArea, NormalisedArea
 from .base import AbstractDamage, BondWeights, broken, lost_particles
 from .breaks import AbstractBreakCriterion, NoBreak
@@ -126,8 +126,7 @@ class BondDamage(AbstractDamage):
         l = jnp.sqrt(jnp.where(l2 > 0, l2, 1.0))
         nvec = xij / l[..., None]
 
-        sigma = self.traction.stress(st.cauchy(with_q=False))
-        Ti, Tj = self.traction.ends(sigma, extend_tensor(sigma, geom), nvec, geom.nbr)
+        Ti, Tj = self.traction.bond_ends(st, geom, nvec)
         T = 0.5 * (Ti + Tj)
         sig = self.spall_strength * geom.strength_scale
         above = lambda Tb: self._above(Tb, sig, st.D.dtype)  # noqa: E731

@@ -55,7 +55,7 @@ DAMAGE_SCHEMA = {
                                  positive=True),
     "damage.d_crit": Key(0.007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner)", positive=True),
     "damage.steps_to_failure": Key(20.0, "", "dimensionless", "linear law: steps from flag to failure", positive=True),
-    "damage.initiation": Key("normal", doc="bond traction: n·σ·n (normal) or |σn| sign(σn·n) (thesis)",
+    "damage.initiation": Key("normal", doc="bond traction: n·σ·n (normal), |σn| sign(σn·n) (thesis) or the mean stress -p of each end (mean)",
                              choices=tuple(TRACTIONS), kind=str),
     "damage.area": Key("normalised", doc="normalising area of D_CB = dV/A: dimension-consistent (normalised), "
                        "Swegle |A_ij| (interaction, thesis) or damage.constant_area", choices=tuple(AREAS), kind=str),
