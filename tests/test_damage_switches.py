@@ -261,3 +261,11 @@ def test_initiation_mean_stress_ignores_deviator():
     np.testing.assert_array_equal(flag[tgt] == 1.0, T[tgt] > SIGMA)
     assert (flag[tgt] == 1.0).any() and (flag[tgt] == 0.0).any()
     assert np.all(flag[~tgt] == 0.0)
+
+
+def test_initiation_mean_refuses_nonlocal_traction():
+    """``mean`` takes each end's own pressure; with the nonlocal stress
+    average it would have no stress tensor to average: a clear config error."""
+    from jaxsph.config import ConfigError
+    with pytest.raises(ConfigError, match="nonlocal_traction"):
+        _build(1, initiation="mean", nonlocal_traction=True)

@@ -90,8 +90,10 @@ class MeanStressTraction(AbstractTraction):
         m = -state.p
         return jnp.broadcast_to(m[:, None], geom.mask.shape), at_bonds(extend_scalar(m, geom), geom)
 
-    def ends(self, sigma, sigma_e, nvec, nbr):  # pragma: no cover - bond_ends is used
-        raise NotImplementedError("MeanStressTraction needs the pressure: use bond_ends")
+    def ends(self, sigma, sigma_e, nvec, nbr):
+        # the pressure is not the trace of the in-plane σ in 1-D/2-D (s_zz = -(s_xx + s_yy));
+        # the config refuses the one wrapper (NonlocalTraction) that would call this
+        raise NotImplementedError("MeanStressTraction takes the pressure from the state: call bond_ends")
 
 
 class AbstractGate(eqx.Module):

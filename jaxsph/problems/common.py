@@ -164,6 +164,10 @@ def check_damage_choices(res):
     if iso > 0 and res.get("damage.smooth", False):
         raise ConfigError("damage.isolate_below is a hard threshold (bonds break in a jump): it has no "
                           "differentiable form; set damage.smooth = false or damage.isolate_below = 0")
+    if res.get("damage.initiation") == "mean" and res.get("damage.nonlocal_traction", False):
+        raise ConfigError("damage.initiation = 'mean' takes each end particle's own pressure; "
+                          "damage.nonlocal_traction averages the stress tensor of the 'normal' or 'thesis' "
+                          "traction: set one of them")
 
 
 def material_schema(names):
