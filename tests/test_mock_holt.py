@@ -28,8 +28,10 @@ def no_damage():
 def test_gurney_wall_velocity(no_damage):
     """Gurney (cylinder): √(2E) (M/C + ½)^(-½), √(2E) = 2.68–2.77 mm/µs
     (Kennedy 1970), M/C = 5.74 here: 1.07–1.11 km/s.  Tolerance: the band
-    widened by 10 % each way (0.97–1.22 km/s).  Measured: 1014 m/s at 4 mm,
-    1009 m/s at 2 mm (60 µs, still rising slowly; the iron's internal
+    widened by 10 % each way (0.97–1.22 km/s).  Measured with the problem's
+    hourglass control (``sph.hourglass = 1``): 995 m/s at 4 mm, 1003 m/s at
+    2 mm, 1002 m/s at 1 mm (without it 1014 / 1009 / 1004; 60 µs, still
+    rising slowly; the iron's internal
     energy, shock heating and plastic work, ~4 % of the chemical energy, is
     not in Gurney's balance)."""
     r, s = no_damage
@@ -52,16 +54,76 @@ def test_no_damage_one_fragment_no_leak(no_damage):
 def test_damage_fragments():
     """With damage: a through-wall crack, pieces, and the energy balance
     (chemical + internal + kinetic + contact + interface + damage work)
-    within 1.5 % over the run (measured: at most 0.88 %, as in the run
-    without damage).  Without the damage-work term the balance of
-    the same run drifts to +5.3 % during the break-up (measured before the
-    term was booked): the last assert checks that the booked term is that
-    large (it is negative: the weight changes compress loaded particles), so the closure is not a cancellation of small numbers."""
+    within 1.5 % over the run (measured: at most 0.87 %, as in the run
+    without damage).  The booked damage work is −1.6 % of the initial
+    energy in this run (−5.9 % without the problem's hourglass control,
+    whose zero-energy mode crushed weakly held particles): the assert on it
+    (> 1 %) checks that the closure within 1.5 % is not that of a small
+    term (it is negative: the weight changes compress loaded particles)."""
     r, s = _run("cochran-banner", 60.0)
     assert s["error"] is None
     assert s["fracture_time_us"] is not None
     assert s["n_fragments_10plus"] >= 2
     assert s["energy_error_max"] < 0.015, s["energy_error_max"]
     damage_work = r.energy_tl[:, 5] / abs(r.initial_energy)
-    assert np.abs(damage_work).max() > 0.03, damage_work.min()
+    assert np.abs(damage_work).max() > 0.01, damage_work.min()
     assert abs(sum(s["fragment_masses_g"]) - s["total_mass_g"]) < 1e-9 * s["total_mass_g"] or s["n_fragments"] > 200
+
+
+def _polar_ring(n_rings=5, n_theta=72, reach=1.6):
+    """A polar lattice (radii 10..14, 72 per ring) and its bonds within
+    ``reach`` spacings, as the padded ``nbr, mask`` of the solver."""
+    from scipy.spatial import cKDTree
+
+    r = 10.0 + np.arange(n_rings)
+    th = (np.arange(n_theta) + 0.5) * 2 * np.pi / n_theta - np.pi
+    R, T = np.meshgrid(r, th, indexing="ij")
+    X = np.stack([(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel()], 1)
+    pairs = cKDTree(X).query_ball_point(X, reach)
+    K = max(len(p) for p in pairs)
+    nbr = np.tile(np.arange(len(X))[:, None], (1, K))
+    mask = np.zeros_like(nbr, bool)
+    for i, p in enumerate(pairs):
+        p = [j for j in p if j != i]
+        nbr[i, : len(p)], mask[i, : len(p)] = p, True
+    return X, nbr, mask
+
+
+def _cut(X, nbr, mask, pieces):
+    """``D = 1`` on every bond that crosses one of the cut segments
+    ``pieces = [(p0, p1), ...]`` (straight lines in the plane)."""
+    D = np.zeros(nbr.shape)
+
+    def crosses(a, b, c, d):
+        o = lambda p, q, s: np.sign((q[..., 0] - p[..., 0]) * (s[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (s[..., 0] - p[..., 0]))  # noqa: E731
+        return (o(a, b, c) != o(a, b, d)) & (o(c, d, a) != o(c, d, b))
+
+    A, B = X[:, None, :], X[nbr]
+    for c, d in pieces:
+        c, d = np.broadcast_to(np.asarray(c, float), A.shape), np.broadcast_to(np.asarray(d, float), A.shape)
+        D[mask & crosses(A, B, c, d)] = 1.0
+    return D
+
+
+def test_through_wall_crack_topology():
+    """``ring_closed`` (the through-wall crack of ``summary.json``) against
+    cuts whose answer is known: the intact ring is closed; a radial cut
+    through the whole wall opens it, also across the angle's branch cut at
+    θ = ±π; a cut through half the wall does not; a stepped crack (radial
+    through the inner half at θ = 0, along the radius 11.5 (between the rings) to θ = 0.3, radial
+    through the outer half) opens it although every radial line still
+    crosses intact bonds (``crack_coverage`` > 0 everywhere)."""
+    X, nbr, mask = _polar_ring()
+    D0 = np.zeros(nbr.shape)
+    assert mock_holt.ring_closed(X, nbr, mask, D0)
+    pol = lambda r, t: (r * np.cos(t), r * np.sin(t))  # noqa: E731
+    radial = _cut(X, nbr, mask, [(pol(9, 0.0), pol(15, 0.0))])
+    assert not mock_holt.ring_closed(X, nbr, mask, radial)
+    branch = _cut(X, nbr, mask, [(pol(9, np.pi), pol(15, np.pi))])
+    assert not mock_holt.ring_closed(X, nbr, mask, branch)
+    half = _cut(X, nbr, mask, [(pol(9, 0.0), pol(11.5, 0.0))])
+    assert mock_holt.ring_closed(X, nbr, mask, half)
+    arc = [(pol(11.5, a), pol(11.5, b)) for a, b in zip(np.linspace(0, 0.3, 7)[:-1], np.linspace(0, 0.3, 7)[1:])]
+    stepped = _cut(X, nbr, mask, [(pol(9, 0.0), pol(11.5, 0.0))] + arc + [(pol(11.5, 0.3), pol(15, 0.3))])
+    assert mock_holt.crack_coverage(X, nbr, mask, stepped, 4 * 72).min() > 0
+    assert not mock_holt.ring_closed(X, nbr, mask, stepped)

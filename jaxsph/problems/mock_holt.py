@@ -34,6 +34,16 @@ traction gate the spalled bonds stay partly damaged; their weakly held
 particles were then crushed and stretched (J 0.73–1.30, p −22 to +111 GPa)
 and the energy balance drifted by +25 % (4 mm, 80 µs; +18 % at 2 mm,
 40 µs), against +5 % (4 mm) and +11 % (2 mm) with the flag.
+**Hourglass control** ``sph.hourglass = 1`` (Ganzenmüller; off in the
+other problems but the Taylor bar): the products' pressure acts on each
+inner-surface particle on its own, and without it that load drives
+TL-SPH's zero-energy mode there: at 0.4 mm, by 6.5 µs, surface particles
+had moved up to 1.1 bond lengths off the linear field of their bonds, one
+of them onto a neighbour two places along the surface (bond stretch 0.15),
+invisible to ``F`` until its bonds broke; then ``J`` fell to 0.34 and the
+run stopped at 7.4 µs.  With ``α = 1`` the misfit stays below 0.05 and the
+run passes; at 1–4 mm the mode is what ground the wall to single
+particles (README *Mock–Holt*, *Hourglass control*).
 The material database has no ARMCO spall strength; the default Σ = 1.5 GPa
 is of the order of the plate-impact spall strengths reported for ARMCO
 iron (Kanel, Razorenov & Utkin, in *High-Pressure Shock Compression of
@@ -47,8 +57,9 @@ SC-RR-70-790) and the model's own ``M/C`` (449.8 g/cm of iron over
 
 **Summary** (``summary.json``): ``wall_velocity_m_s`` (the largest
 mass-averaged radial velocity of the iron: the end of acceleration),
-``fracture_time_us`` (first record at which a radial line through the
-reference ring crosses no intact bond: a through-wall crack),
+``fracture_time_us`` (first record at which the intact bonds no longer
+hold a closed loop around the axis: a through-wall crack, radial or
+oblique; :func:`ring_closed`),
 ``n_fragments``, ``fragment_masses_g`` (**g per cm of cylinder length**,
 2-D), ``total_mass_g`` (iron, g/cm), ``products_leaked_fraction`` (the
 largest mass fraction of products, up to the first through-wall crack,
@@ -127,6 +138,9 @@ SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged", ki
 SCHEMA["damage.softening"] = Key("reference", doc="as the ring problem", choices=("connectivity", "stress", "reference"),
                                  kind=str)
 SCHEMA["contact.rest_length"] = Key("at-damage", doc="as the ring problem", choices=("spacing", "at-damage"), kind=str)
+SCHEMA["sph.hourglass"] = Key(1.0, "", "dimensionless", "Ganzenmüller hourglass control alpha (0 = off; without it "
+                              "the products' load drives a zero-energy mode of the inner surface: 0.4 mm stops at 7.4 µs, "
+                              "and the wall grinds to debris at every spacing)", nonnegative=True)
 SCHEMA["damage.growth"] = Key("flag", doc="the flag is history (the Panov default; the ring's traction gate leaves the "
                               "spalled wall's bonds partly damaged: energy +25 % at 4 mm, see the docstring)",
                               choices=("flag", "traction"), kind=str)
@@ -217,6 +231,33 @@ def build(res):
 
 # ---- measurements -----------------------------------------------------------------
 
+def ring_closed(X, nbr, mask, D) -> bool:
+    """Whether the intact bonds of the reference ring ``X [N, 2]`` still
+    hold a closed loop around the axis (no through-wall crack).
+
+    A loop that winds once around the axis is a path in the *double cover*
+    of the bond graph: two copies of every particle, a bond joining the same
+    copies unless its short arc crosses θ = ±π, where it joins the other
+    copies.  A loop of odd winding exists exactly when some particle's two
+    copies fall in one connected component.  Unlike a radial line with no
+    intact bond across it (:func:`crack_coverage`), this also sees an
+    oblique or stepped crack."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = X.shape[0]
+    intact = np.asarray(mask) & (np.asarray(D) < 1.0) & (np.asarray(nbr) < n)
+    i, k = np.nonzero(intact)
+    j = np.asarray(nbr)[i, k]
+    th = np.arctan2(X[:, 1], X[:, 0])
+    cross = np.abs(th[i] - th[j]) > np.pi
+    a = np.concatenate([i, i + n])
+    b = np.concatenate([np.where(cross, j + n, j), np.where(cross, j, j + n)])
+    g = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(2 * n, 2 * n))
+    _, lab = connected_components(g, directed=False)
+    return bool(np.any(lab[:n] == lab[n:]))
+
+
 def crack_coverage(X, nbr, mask, D, n_bins):
     """Number of intact bonds crossing each of ``n_bins`` radial lines (bin
     centres) through the reference ring ``X [N, 2]`` (bonds to ghosts are
@@ -303,7 +344,7 @@ class Monitor:
         if self.fracture_time is None:
             leaked, _ = product_positions(x_ul, x_case, ell=self.ell)
             self.leaked_max = max(self.leaked_max, float(self.m_ul[leaked].sum() / self.m_ul.sum()))
-            if cov.min() == 0:
+            if not ring_closed(self.X, self.nbr, self.mask, D):
                 self.fracture_time = t
         while self.snap_times and t >= self.snap_times[0] - 1e-9:
             self.snap_times.pop(0)
