@@ -41,9 +41,10 @@ TL-SPH's zero-energy mode there: at 0.4 mm, by 6.5 µs, surface particles
 had moved up to 1.1 bond lengths off the linear field of their bonds, one
 of them onto a neighbour two places along the surface (bond stretch 0.15),
 invisible to ``F`` until its bonds broke; then ``J`` fell to 0.34 and the
-run stopped at 7.4 µs.  With ``α = 1`` the misfit stays below 0.05 and the
-run passes; at 1–4 mm the mode is what ground the wall to single
-particles (README *Mock–Holt*, *Hourglass control*).
+run stopped at 7.4 µs.  With ``α = 1`` the surface particles' misfit stays
+below 0.05 and the run passes 8 µs; at 1–4 mm, to 60 µs, the debris (pieces
+of fewer than 10 particles) falls from 44–89 % of the iron to 12–18 %
+(README *Mock–Holt*, *Hourglass control*).
 The material database has no ARMCO spall strength; the default Σ = 1.5 GPa
 is of the order of the plate-impact spall strengths reported for ARMCO
 iron (Kanel, Razorenov & Utkin, in *High-Pressure Shock Compression of
@@ -140,7 +141,7 @@ SCHEMA["damage.softening"] = Key("reference", doc="as the ring problem", choices
 SCHEMA["contact.rest_length"] = Key("at-damage", doc="as the ring problem", choices=("spacing", "at-damage"), kind=str)
 SCHEMA["sph.hourglass"] = Key(1.0, "", "dimensionless", "Ganzenmüller hourglass control alpha (0 = off; without it "
                               "the products' load drives a zero-energy mode of the inner surface: 0.4 mm stops at 7.4 µs, "
-                              "and the wall grinds to debris at every spacing)", nonnegative=True)
+                              "and 44-89 % of the wall ends as debris at 2-4 mm)", nonnegative=True)
 SCHEMA["damage.growth"] = Key("flag", doc="the flag is history (the Panov default; the ring's traction gate leaves the "
                               "spalled wall's bonds partly damaged: energy +25 % at 4 mm, see the docstring)",
                               choices=("flag", "traction"), kind=str)
