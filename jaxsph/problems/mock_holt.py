@@ -232,6 +232,14 @@ def build(res):
 
 # ---- measurements -----------------------------------------------------------------
 
+def _intact_pairs(nbr, mask, D, n):
+    """``(i, j)`` of every intact bond copy between real particles
+    (ghost partners, ``nbr >= n``, left out; the problem has none)."""
+    intact = np.asarray(mask) & (np.asarray(D) < 1.0) & (np.asarray(nbr) < n)
+    i, k = np.nonzero(intact)
+    return i, np.asarray(nbr)[i, k]
+
+
 def ring_closed(X, nbr, mask, D) -> bool:
     """Whether the intact bonds of the reference ring ``X [N, 2]`` still
     hold a closed loop around the axis (no through-wall crack).
@@ -247,9 +255,7 @@ def ring_closed(X, nbr, mask, D) -> bool:
     from scipy.sparse.csgraph import connected_components
 
     n = X.shape[0]
-    intact = np.asarray(mask) & (np.asarray(D) < 1.0) & (np.asarray(nbr) < n)
-    i, k = np.nonzero(intact)
-    j = np.asarray(nbr)[i, k]
+    i, j = _intact_pairs(nbr, mask, D, n)
     th = np.arctan2(X[:, 1], X[:, 0])
     cross = np.abs(th[i] - th[j]) > np.pi
     a = np.concatenate([i, i + n])
@@ -262,11 +268,11 @@ def ring_closed(X, nbr, mask, D) -> bool:
 def crack_coverage(X, nbr, mask, D, n_bins):
     """Number of intact bonds crossing each of ``n_bins`` radial lines (bin
     centres) through the reference ring ``X [N, 2]`` (bonds to ghosts are
-    ignored; the problem has none).  A zero is a through-wall crack."""
+    ignored; the problem has none).  A zero is a radial through-wall crack
+    (the summary's measure before :func:`ring_closed`, which also sees oblique
+    cracks; kept for comparison)."""
     n = X.shape[0]
-    intact = np.asarray(mask) & (np.asarray(D) < 1.0) & (np.asarray(nbr) < n)
-    i, k = np.nonzero(intact)
-    j = np.asarray(nbr)[i, k]
+    i, j = _intact_pairs(nbr, mask, D, n)
     sel = i < j
     i, j = i[sel], j[sel]
     th = np.mod(np.arctan2(X[:, 1], X[:, 0]), 2 * np.pi)
@@ -325,21 +331,16 @@ class Monitor:
         self.nbr, self.mask = np.asarray(sim.tl.geom.nbr), np.asarray(sim.tl.geom.mask)
         self.m_ul = np.asarray(sim.ul.geom.mass)
         self.ell = float(sim.meta["spacing"])
-        R = sim.meta["outer_radius"]
-        self.n_bins = int(4 * math.ceil(2 * math.pi * R / self.ell))
         self.fracture_time = None
         self.leaked_max = 0.0
         self.snap_times = list(snap_times)
         self.snaps = []
         self.t = []
-        self.min_cover = []
 
     def __call__(self, sim, carry):
         t = float(carry.ul.state.t)
         D = np.asarray(carry.tl.state.D)
-        cov = crack_coverage(self.X, self.nbr, self.mask, D, self.n_bins)
         self.t.append(t)
-        self.min_cover.append(int(cov.min()))
         x_case = self.X + np.asarray(carry.tl.state.u)
         x_ul = np.asarray(carry.ul.state.x)
         if self.fracture_time is None:
