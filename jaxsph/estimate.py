@@ -215,14 +215,11 @@ _COUPLED_PEAK_PER_PARTICLE = {2: 220e3, 3: 215e3}
 
 def _mock_holt(res, dim, support, notes):
     """The :class:`Estimate` of a Mock–Holt config (case + products, counted
-    by the packing the builder uses), or ``None`` when the builder will
-    refuse the geometry itself."""
+    by the packing the builder uses); raises the builder's
+    :class:`ConfigError` for a geometry it cannot pack."""
     from .problems.mock_holt import packed
 
-    try:
-        (Xc, _), (Xe, _) = packed(res)
-    except ConfigError:  # the builder refuses it with the same message
-        return None
+    (Xc, _), (Xe, _) = packed(res)  # a geometry that cannot be packed: ConfigError here, before any output
     nc, ne = len(Xc), len(Xe)
     K = bond_slots(dim, support)
     s = 0.5 if res["run.dtype"] == "float32" else 1.0
@@ -231,7 +228,12 @@ def _mock_holt(res, dim, support, notes):
     notes = notes + [f"{nc} case + {ne} product particles; arrays: the case's only; peak from measured "
                      "Mock–Holt runs" + (" (3-D: partners per product particle grew from 379 to 625 between "
                                          "9.5 and 8 mm, so finer runs may need more)" if dim == 3 else "")]
-    return Estimate("mock-holt", dim, nc + ne, 0, K, nc * K // 2 * 2, None, None,
+    n_img = 0
+    if res.get("mock.sector", "full") == "quarter":  # every particle has 3 mirror images (UL ghosts, interface)
+        n_img = 3 * (nc + ne)
+        notes.append("quarter sector: the peak counts the real particles only (their 3 mirror images each are "
+                     "search targets, not counted in the measured per-particle peak)")
+    return Estimate("mock-holt", dim, nc + ne, n_img, K, nc * K // 2 * 2, None, None,
                     int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9)), arrays, peak, None,
                     physical_memory(), notes)
 

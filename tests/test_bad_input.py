@@ -217,3 +217,15 @@ def test_mock_holt_size_rule_counts_as_built_and_refuses_a_3d_run_too_big(tmp_pa
     rc = main(["run", "mock-holt", "--dim", "3", "--set", "sph.spacing=3", "--out", str(out)])
     assert "this run needs about 22.8 GB" in one_line_error(capsys, rc)
     assert not out.exists()
+
+
+def test_mock_holt_quarter_sector_refuses_hexagonal_packing(tmp_path, capsys):
+    """``mock.sector = quarter`` needs a packing symmetric under both mirrors
+    with no particle on a plane; the hexagonal lattice has a row on y = 0:
+    refused by name before anything is written."""
+    out = tmp_path / "mhq"
+    rc = main(["run", "mock-holt", "--set", "mock.sector=quarter", "--set", "mock.packing=hexagonal",
+               "--out", str(out)])
+    msg = one_line_error(capsys, rc)
+    assert "mock.sector = quarter" in msg and "hexagonal" in msg, msg
+    assert not out.exists()

@@ -10,7 +10,7 @@ import pytest
 from jaxsph.sph import packing
 
 
-@pytest.mark.parametrize("name", ["radial", "square", "hexagonal"])
+@pytest.mark.parametrize("name", ["radial", "radial4", "square", "hexagonal"])
 @pytest.mark.parametrize("r_in", [0.0, 3.81])
 def test_packing_exact_area(name, r_in):
     R, dx = 5.715, 0.19
@@ -20,7 +20,29 @@ def test_packing_exact_area(name, r_in):
     r = np.hypot(X[:, 0], X[:, 1])
     assert r.min() >= r_in - 1e-12 and r.max() < R
     # particle volumes close to the nominal spacing squared (equal-volume rings / lattice)
-    assert np.all(np.abs(V / dx**2 - 1) < 0.25) or name == "radial"
+    assert np.all(np.abs(V / dx**2 - 1) < 0.25) or name.startswith("radial")
+
+
+@pytest.mark.parametrize("name", ["radial4", "square"])
+@pytest.mark.parametrize("r_in", [0.0, 3.81])
+def test_quadrant_of_symmetric_packing(name, r_in):
+    """The quarter sector (``mock.sector = quarter``): a packing symmetric
+    under ``x → -x`` and ``y → -y`` with no particle on the planes; its
+    quadrant is exactly a quarter (count and area to round-off); the radial
+    packing (a particle on the axis) and the hexagonal one (particles on
+    ``y = 0``) are refused."""
+    R, dx = 5.715, 0.19
+    X, V = packing.PACKINGS[name](r_in, R, dx)
+    Xq, Vq = packing.quadrant(X, V)
+    assert 4 * len(Xq) == len(X) and np.all(Xq > 0)
+    assert abs(4 * Vq.sum() - math.pi * (R**2 - r_in**2)) <= 1e-12 * math.pi * R**2
+    for bad in ("radial", "hexagonal"):
+        with pytest.raises(ValueError, match="symmetry plane"):
+            packing.quadrant(*packing.PACKINGS[bad](r_in, R, dx))
+    Xs = X.copy()
+    Xs[0] *= 1.01  # one particle moved: no longer symmetric
+    with pytest.raises(ValueError, match="not symmetric"):
+        packing.quadrant(Xs, V)
 
 
 def test_radial_packing_structure():

@@ -127,3 +127,84 @@ def test_through_wall_crack_topology():
     stepped = _cut(X, nbr, mask, [(pol(9, 0.0), pol(11.5, 0.0))] + arc + [(pol(11.5, 0.3), pol(15, 0.3))])
     assert mock_holt.crack_coverage(X, nbr, mask, stepped, 4 * 72).min() > 0
     assert not mock_holt.ring_closed(X, nbr, mask, stepped)
+
+
+def _sector_run(sector, t_end=8.0):
+    cfg = api.config_for("mock-holt")
+    for k, v in {"sph.spacing": 6.0, "run.t_end": t_end, "run.output_dt": 0.5, "damage.model": "none",
+                 "mock.packing": "radial4", "mock.sector": sector}.items():
+        cfg = api.set_config(cfg, k, v)
+    sim = api.build(cfg)
+    return mock_holt.simulate(sim, sim.meta["resolved"], out=None)
+
+
+def _ray_cut(Xe, nbr, mask, thetas):
+    """``D [N, K]``: 1 on every bond whose segment crosses one of the rays
+    from the axis at the angles ``thetas`` (reference positions ``Xe`` of
+    the extended particles, ghosts included)."""
+    a, b = Xe[: nbr.shape[0], None, :2], Xe[nbr][..., :2]
+    D = np.zeros(nbr.shape)
+    for t in thetas:
+        d = np.array([np.cos(t), np.sin(t)])
+        sa = a[..., 0] * d[1] - a[..., 1] * d[0]
+        sb = b[..., 0] * d[1] - b[..., 1] * d[0]
+        hit = (np.sign(sa) != np.sign(sb)) & (np.sum(0.5 * (a + b) * d, axis=-1) > 0)
+        D[hit & mask] = 1.0
+    return D
+
+
+def test_quarter_sector_equals_full_ring():
+    """``mock.sector = quarter`` (x > 0, y > 0 between the mirror planes
+    x = 0, y = 0; the case mirrored for the interface too) against the full
+    ring of the same packing (``radial4``, symmetric under both mirrors): the
+    solution of the full run is mirror-symmetric, so the two must agree to
+    round-off.  6 mm, 8 µs (the wall is driven from ≈ 4.8 µs), no damage:
+    the wall-velocity history to 1e-9 relative, the energy error to 1e-12,
+    the masses (the quarter's × 4) to 1e-12.  Then the measures of the
+    unfolded quarter (:func:`mock_holt.unfold`) against the full ring's, for
+    cuts given as rays from the axis: one ray at 40° in the quarter is four
+    in the full ring (four equal pieces); the plane x = 0 (the quarter's bonds
+    to its mirror ghosts across it) is the rays at 90° and 270° (two pieces)."""
+    rf, sf = _sector_run("full")
+    rq, sq = _sector_run("quarter")
+    assert sf["error"] is None and sq["error"] is None
+    assert sq["n_case"] * 4 == sf["n_case"] and sq["n_products"] * 4 == sf["n_products"]
+    np.testing.assert_allclose(rq.vr_tl, rf.vr_tl, rtol=0, atol=1e-9 * np.max(np.abs(rf.vr_tl)))
+    assert np.max(rf.vr_tl) * 1e4 > 50.0  # the wall is moving (m/s)
+    np.testing.assert_allclose(rq.energy_error, rf.energy_error, rtol=0, atol=1e-12)
+    assert abs(sq["total_mass_g"] - sf["total_mass_g"]) < 1e-12 * sf["total_mass_g"]
+    assert abs(sq["products_mass_g"] - sf["products_mass_g"]) < 1e-12 * sf["products_mass_g"]
+
+    def ext(sim):
+        g, n = sim.tl.geom, sim.tl.static.n
+        X = np.asarray(g.X)[:n]
+        src = np.asarray(g.ghost_src)
+        return X, np.concatenate([X, X[src] * np.asarray(g.ghost_sign) + np.asarray(g.ghost_offset)]), g, n
+
+    Xf, Xfe, gf, nf = ext(rf.sim)
+    Xq, Xqe, gq, nq = ext(rq.sim)
+    nbf, mkf = np.asarray(gf.nbr), np.asarray(gf.mask)
+    nbq, mkq = np.asarray(gq.nbr), np.asarray(gq.mask)
+    from jaxsph.damage.fragments import find_fragments
+
+    def measures_full(D):
+        fr = find_fragments(nbf, mkf, D, np.zeros(0, int), np.asarray(gf.mass), np.zeros((nf, 2)), n_real=nf)
+        return mock_holt.ring_closed(Xf, nbf, mkf, D), np.sort(fr.mass)
+
+    def measures_quarter(D):
+        X4, nb4, mk4, D4, m4, v4 = mock_holt.unfold(gq, nq, D, np.asarray(gq.mass), np.zeros((nq, 2)))
+        fr = find_fragments(nb4, mk4, D4, np.zeros(0, int), m4, v4)
+        return mock_holt.ring_closed(X4, nb4, mk4, D4), np.sort(fr.mass)
+
+    t = np.deg2rad(40.0)
+    cases = [([], []), ([t, np.pi - t, np.pi + t, -t], [t]), ([np.pi / 2, 3 * np.pi / 2], "plane x")]
+    for rays_full, rays_q in cases:
+        Df = _ray_cut(Xfe, nbf, mkf, rays_full)
+        if rays_q == "plane x":
+            Dq = np.where(mkq & (nbq >= nq) & (Xqe[nbq][..., 0] < 0), 1.0, 0.0)
+        else:
+            Dq = _ray_cut(Xqe, nbq, mkq, rays_q)
+        (cf, mf), (cq, mq) = measures_full(Df), measures_quarter(Dq)
+        assert cf == cq == (len(rays_full) == 0), (rays_full, cf, cq)
+        assert len(mf) == len(mq) == max(1, len(rays_full)), (len(mf), len(mq))
+        np.testing.assert_allclose(mq, mf, rtol=1e-12)

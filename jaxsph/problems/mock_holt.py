@@ -102,8 +102,13 @@ SCHEMA = {
                               positive=True),
     "mock.case_start": Key(90.0, "mm", "length", "3-D: z of the case's end near the detonator", nonnegative=True),
     "mock.case_length": Key(203.0, "mm", "length", "3-D: length of the case", positive=True),
-    "mock.packing": Key("radial", doc="particle packing of charge and case (exact total volume and mass)",
-                        choices=("radial", "square", "hexagonal"), kind=str),
+    "mock.packing": Key("radial", doc="particle packing of charge and case (exact total volume and mass; "
+                        "radial4 = radial with 4n particles per ring, mirror-symmetric, the quarter sector's radial)",
+                        choices=("radial", "radial4", "square", "hexagonal"), kind=str),
+    "mock.sector": Key("full", doc="full = the whole circle; quarter = x > 0, y > 0 between the symmetry planes "
+                       "x = 0 and y = 0 (a quarter of the particles; the answer of a full run whose solution is "
+                       "mirror-symmetric; radial packing becomes radial4, hexagonal is refused)",
+                       choices=("full", "quarter"), kind=str),
     "mock.flaw_scatter": Key(0.2, "", "dimensionless", "relative scatter of the spall-strength multiplier of the "
                              "flaws (one value per angular bin of mock.flaw_size at the mean radius)", nonnegative=True),
     "mock.flaw_size": Key(0.5, "mm", "length", "angular size of a flaw bin at the mean radius", positive=True),
@@ -167,20 +172,40 @@ def packed(res):
     2-D the cross-section; 3-D the full cylinder, charge ``0 ≤ z ≤ L``, case
     from ``z0`` to ``z0 + Lc`` (also the size rule of ``--dry-run``).
     Raises :class:`ConfigError` for a geometry that cannot be packed."""
-    from ..sph.packing import PACKINGS, rows
+    from ..sph.packing import PACKINGS, quadrant, rows
 
     ri, ro, dx = res["mock.inner_radius"], res["mock.outer_radius"], res["sph.spacing"]
     if ro <= ri:
         raise ConfigError("mock.outer_radius must exceed mock.inner_radius")
     if ro - ri < 2 * dx or ri < 3 * dx:
         raise ConfigError(f"sph.spacing = {10 * dx:g} mm is too coarse for the charge and wall")
-    pack = PACKINGS[res["mock.packing"]]
+    name = res["mock.packing"]
+    quarter = res.get("mock.sector", "full") == "quarter"
+    if quarter:
+        if name == "hexagonal":
+            raise ConfigError("mock.sector = quarter needs a packing symmetric under x -> -x and y -> -y with no "
+                              "particle on the planes: radial (as radial4) or square, not hexagonal")
+        name = "radial4" if name == "radial" else name
+    pack = PACKINGS[name]
     if res["run.dim"] == 2:
-        return pack(ri, ro, dx), pack(0.0, ri, dx)
-    L, z0, Lc = res["mock.charge_length"], res["mock.case_start"], res["mock.case_length"]
-    if z0 + Lc > L:
-        raise ConfigError("mock.case_start + mock.case_length exceeds mock.charge_length")
-    return rows(pack, ri, ro, z0, z0 + Lc, dx), rows(pack, 0.0, ri, 0.0, L, dx)
+        case, charge = pack(ri, ro, dx), pack(0.0, ri, dx)
+    else:
+        L, z0, Lc = res["mock.charge_length"], res["mock.case_start"], res["mock.case_length"]
+        if z0 + Lc > L:
+            raise ConfigError("mock.case_start + mock.case_length exceeds mock.charge_length")
+        case, charge = rows(pack, ri, ro, z0, z0 + Lc, dx), rows(pack, 0.0, ri, 0.0, L, dx)
+    if quarter:
+        case, charge = quadrant(*case), quadrant(*charge)
+    return case, charge
+
+
+def sector_planes(res):
+    """The symmetry planes of ``mock.sector`` (none for the full circle)."""
+    from ..sph.ghosts import SymmetryPlane
+
+    if res.get("mock.sector", "full") == "quarter":
+        return (SymmetryPlane(0, 0.0), SymmetryPlane(1, 0.0))
+    return ()
 
 
 def build(res):
@@ -200,10 +225,12 @@ def build(res):
     (Xc, Vc), (Xe, Ve) = packed(res)
     det_point = (0.0,) * dim
     ell_c, ell_e = Vc ** (1.0 / dim), Ve ** (1.0 / dim)
+    planes = sector_planes(res)
     body = Body("case", Xc, ell_c, 0, np.zeros(dim))
-    tl = assemble([body], mats_tl, **kw)
+    tl = assemble([body], mats_tl, symmetry_planes=planes, **kw)
     if res["mock.flaw_scatter"] > 0 and "damage.model" in res and res["damage.model"] != "none":
-        tl = _with_flaws(tl, Xc, 0.5 * (ri + ro), res["mock.flaw_size"], res["mock.flaw_scatter"], res["mock.seed"])
+        tl = _with_flaws(tl, Xc, 0.5 * (ri + ro), res["mock.flaw_size"], res["mock.flaw_scatter"], res["mock.seed"],
+                         fold=bool(planes))
     D = float(mats_ul[0].eos.D_cj)
     det = Detonation.make(dim, points=[det_point], dtype=dtype)
     dt_ul = res["run.cfl"] * float(ell_e.min()) / D
@@ -217,15 +244,17 @@ def build(res):
     ul = ulsph.build(Xe, ell_e, mats_ul, np.zeros(len(Xe), int), h_factor=res["sph.h_factor"],
                      kernel=res["sph.kernel"], variable_h=res["products.variable_h"], alpha=res["products.alpha"],
                      beta=res["products.beta"], detonation=det, dt=dt, dtype=dtype,
-                     search=search)
+                     search=search, symmetry_planes=planes)
     k = res["interface.stiffness"] * float(mats_ul[0].rho0) * D**2
-    sim = coupling.couple(ul, tl, stiffness=k, gamma=res["interface.gamma"], enabled=res["interface.enabled"], dt=dt)
+    sim = coupling.couple(ul, tl, stiffness=k, gamma=res["interface.gamma"], enabled=res["interface.enabled"], dt=dt,
+                          symmetry_planes=planes)
     M, C = masses_per_length(res)  # per unit length: Gurney's M/C at the middle of the case in 3-D too
     sim.meta.update(dict(inner_radius=ri, outer_radius=ro, spacing=dx, M_per_cm=M, C_per_cm=C,
                          mass_case=float(np.sum(np.asarray(tl.geom.mass))),
                          mass_products=float(np.sum(np.asarray(ul.geom.mass))),
                          volume_case=float(Vc.sum()), volume_products=float(Ve.sum()),
                          n_case=len(Xc), n_products=len(Xe), dt_us=dt, dim=dim,
+                         sector=res.get("mock.sector", "full"), sector_copies=4 if planes else 1,
                          damage=("damage.model" in res and res["damage.model"] != "none")))
     return sim
 
@@ -238,6 +267,33 @@ def _intact_pairs(nbr, mask, D, n):
     intact = np.asarray(mask) & (np.asarray(D) < 1.0) & (np.asarray(nbr) < n)
     i, k = np.nonzero(intact)
     return i, np.asarray(nbr)[i, k]
+
+
+def unfold(g, n, D, mass, v):
+    """The quarter sector's case as the full ring it stands for: four mirror
+    copies ``c`` (``c & 1``: x reflected, ``c & 2``: y reflected) of the ``n``
+    real particles, particle ``i`` of copy ``c`` at index ``c n + i``.  A
+    bond to a mirror ghost (source ``s``, reflection ``σ``) joins copy ``c``
+    to ``s`` in the copy reflected by ``σ`` as well.  ``g`` the TL geometry
+    (reference ``X``, ``nbr``, ``mask``, ``ghost_src``, ``ghost_sign``).
+    Returns ``(X, nbr, mask, D, mass, v)`` of ``4 n`` particles with real
+    partners only (:func:`ring_closed`, :func:`~jaxsph.damage.fragments.find_fragments`)."""
+    X = np.asarray(g.X)[:n]
+    nbr, mask, D = np.asarray(g.nbr), np.asarray(g.mask), np.asarray(D)
+    src, sg = np.asarray(g.ghost_src), np.asarray(g.ghost_sign)
+    ghost = nbr >= n
+    gi = np.where(ghost, nbr - n, 0)
+    part = np.where(ghost, src[gi] if len(src) else 0, nbr)
+    flip = np.where(ghost, (sg[gi, 0] < 0).astype(int) + 2 * (sg[gi, 1] < 0).astype(int) if len(src) else 0, 0)
+    Xs, nb, vs = [], [], []
+    for c in range(4):
+        r = np.ones(X.shape[1])
+        r[0], r[1] = (-1.0 if c & 1 else 1.0), (-1.0 if c & 2 else 1.0)
+        Xs.append(X * r)
+        vs.append(np.asarray(v) * r)
+        nb.append((c ^ flip) * n + part)
+    return (np.concatenate(Xs), np.concatenate(nb), np.tile(mask, (4, 1)), np.tile(D, (4, 1)),
+            np.tile(np.asarray(mass)[:n], 4), np.concatenate(vs))
 
 
 def ring_closed(X, nbr, mask, D) -> bool:
@@ -329,6 +385,8 @@ class Monitor:
     def __init__(self, sim, snap_times):
         self.X = np.asarray(sim.tl.geom.X)
         self.nbr, self.mask = np.asarray(sim.tl.geom.nbr), np.asarray(sim.tl.geom.mask)
+        self.geom, self.n = sim.tl.geom, sim.tl.static.n
+        self.quarter = sim.meta.get("sector", "full") == "quarter"
         self.m_ul = np.asarray(sim.ul.geom.mass)
         self.ell = float(sim.meta["spacing"])
         self.fracture_time = None
@@ -346,7 +404,12 @@ class Monitor:
         if self.fracture_time is None:
             leaked, _ = product_positions(x_ul, x_case, ell=self.ell)
             self.leaked_max = max(self.leaked_max, float(self.m_ul[leaked].sum() / self.m_ul.sum()))
-            if not ring_closed(self.X, self.nbr, self.mask, D):
+            if self.quarter:
+                X4, nbr4, mask4, D4, _, _ = unfold(self.geom, self.n, D, np.zeros(self.n), np.zeros((self.n, 2)))
+                closed = ring_closed(X4, nbr4, mask4, D4)
+            else:
+                closed = ring_closed(self.X, self.nbr, self.mask, D)
+            if not closed:
                 self.fracture_time = t
         while self.snap_times and t >= self.snap_times[0] - 1e-9:
             self.snap_times.pop(0)
@@ -375,9 +438,14 @@ def simulate(sim, res, out=None, cfg_toml=None, argv=None, raise_on_error=True):
 
 
 def fragments(sim):
+    """Fragments of the case; of the full ring (:func:`unfold`) for a quarter
+    sector."""
     from ..damage.fragments import find_fragments
 
     g, st = sim.tl.geom, sim.tl.carry.state
+    if sim.meta.get("sector", "full") == "quarter":
+        _, nbr4, mask4, D4, m4, v4 = unfold(g, sim.tl.static.n, st.D, g.mass, st.v)
+        return find_fragments(nbr4, mask4, D4, np.zeros(0, int), m4, v4)
     return find_fragments(g.nbr, g.mask, st.D, g.ghost_src, g.mass, st.v, n_real=sim.tl.static.n)
 
 
@@ -392,11 +460,15 @@ def measure(r, mon):
     m_ul = np.asarray(sim.ul.geom.mass)
     E = r.energy_error
     mom = r.momentum
+    copies = meta.get("sector_copies", 1)
+    if copies > 1:  # the planes push on the sector along x and y: only the other axes' momentum is conserved
+        mom = mom[:, 2:]
     p_scale = float(np.sum(np.asarray(sim.tl.geom.mass)) * max(float(np.max(np.abs(r.vr_tl))), 1e-30))
     n_steps = r.steps
     n_part = meta["n_case"] + meta["n_products"]
     return {
         "problem": "mock-holt", "dim": meta["dim"], "spacing_mm": 10 * meta["spacing"],
+        "sector": meta.get("sector", "full"),
         "n_case": meta["n_case"], "n_products": meta["n_products"], "dt_us": meta["dt_us"], "steps": n_steps,
         "t_end_us": float(r.time[-1]) if len(r.time) else 0.0, "error": r.error,
         "wall_s": r.wall_s, "jit_s": r.jit_s, "particle_steps_per_s": n_part * n_steps / max(r.wall_s, 1e-9),
@@ -407,17 +479,20 @@ def measure(r, mon):
         "n_fragments": int(fr.n), "n_fragments_10plus": int(np.sum(fr.count >= 10)),
         "fragment_masses_g": [float(m) for m in fr.mass[:200]],
         "fragment_mass_unit": "g per cm of cylinder length (2-D plane strain)" if meta["dim"] == 2 else "g",
-        "total_mass_g": float(np.sum(np.asarray(sim.tl.geom.mass))),
-        "products_mass_g": float(m_ul.sum()),
+        # masses of the whole problem (a quarter sector's times 4)
+        "total_mass_g": copies * float(np.sum(np.asarray(sim.tl.geom.mass))),
+        "products_mass_g": copies * float(m_ul.sum()),
         "mass_unit": "g/cm" if meta["dim"] == 2 else "g",
         "products_leaked_fraction": mon.leaked_max,
         "products_vented_fraction": float(m_ul[outside].sum() / m_ul.sum()),
         "energy_error_max": float(np.max(np.abs(E))) if len(E) else 0.0,
         "energy_error_end": float(E[-1]) if len(E) else 0.0,
-        "momentum_max_rel": float(np.max(np.abs(mom))) / p_scale if len(mom) else 0.0,
-        # centre-of-mass speed of the iron: a measure of the asymmetry of the expansion (total momentum is zero)
-        "case_com_velocity_m_s": float(np.max(np.linalg.norm(r.momentum_tl, axis=1))) / float(
-            np.sum(np.asarray(sim.tl.geom.mass))) * 1e4 if len(mom) else 0.0,
+        # a quarter sector in 2-D has no conserved component: None
+        "momentum_max_rel": (float(np.max(np.abs(mom))) / p_scale if len(mom) else 0.0) if mom.shape[1] else None,
+        # centre-of-mass speed of the iron: a measure of the asymmetry of the expansion (total momentum is
+        # zero); a sector is symmetric by construction: None
+        "case_com_velocity_m_s": (float(np.max(np.linalg.norm(r.momentum_tl, axis=1))) / float(
+            np.sum(np.asarray(sim.tl.geom.mass))) * 1e4 if len(mom) else 0.0) if copies == 1 else None,
         "damage": meta["damage"],
     }
 
@@ -479,8 +554,9 @@ def plot_rings(plt, out, r, mon):
         ax.scatter(xu[:, 0], xu[:, 1], s=1, c="0.75", lw=0, rasterized=True)
         ax.scatter(xc[:, 0], xc[:, 1], s=1.5, c=col, cmap="tab20", lw=0, rasterized=True)
         ax.set_aspect("equal")
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
+        lo = 0.0 if sim.meta.get("sector", "full") == "quarter" else -lim
+        ax.set_xlim(lo, lim)
+        ax.set_ylim(lo, lim)
         ax.set_title(f"t = {s['t']:.1f} µs, {int(np.sum(fr.count >= 10))} pieces ≥ 10 particles", fontsize=9)
         ax.set_xlabel("x (cm)")
     axs[0].set_ylabel("y (cm)")

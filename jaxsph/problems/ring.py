@@ -133,10 +133,13 @@ def ring_particles(R, t, dx):
     return np.concatenate(pts), np.concatenate(lay), np.concatenate(col)
 
 
-def _with_flaws(sim, X, R, size, scatter, seed):
+def _with_flaws(sim, X, R, size, scatter, seed, fold=False):
     """Multiply each bond's Σ by its flaw bin's seeded factor (the bin of the
     bond's midpoint angle; bins of arc length ``size`` at ``R``, so the flaw
-    field does not change with the particle spacing)."""
+    field does not change with the particle spacing).  Bonds to mirror
+    ghosts use the ghost's reference position; ``fold``: the angle of the
+    midpoint folded into the first quadrant (``|x|, |y|``), so that a
+    bond across a symmetry plane and its mirror copy get the same factor."""
     import equinox as eqx
     import jax.numpy as jnp
 
@@ -145,7 +148,11 @@ def _with_flaws(sim, X, R, size, scatter, seed):
     n_bin = max(1, int(round(2 * math.pi * R / size)))
     rng = np.random.default_rng(seed + 7919)
     fac = np.clip(1.0 + scatter * rng.standard_normal(n_bin), 0.5, 1.5)
-    mid = 0.5 * (X[:, None, :] + X[nbr])
+    src, sign, off = np.asarray(g.ghost_src), np.asarray(g.ghost_sign), np.asarray(g.ghost_offset)
+    Xe = np.concatenate([X, X[src] * sign + off]) if len(src) else X
+    mid = 0.5 * (X[:, None, :] + Xe[nbr])
+    if fold:
+        mid = np.abs(mid)
     th = np.mod(np.arctan2(mid[..., 1], mid[..., 0]), 2 * math.pi)
     b = np.minimum((th / (2 * math.pi) * n_bin).astype(int), n_bin - 1)
     scale = np.where(mask, np.asarray(g.strength_scale) * fac[b], 1.0)

@@ -16,6 +16,12 @@ particle mass is then ``ρ V`` exactly, so the total mass is exact too.
   ring particles with the charge's spacing; here each ring has its own
   ``n_k`` from the nominal spacing ``ℓ``, so the pitch along a ring is
   ``≈ ℓ`` everywhere.)
+- :func:`radial4` — the radial packing made symmetric under the mirrors
+  ``x → -x`` and ``y → -y`` (so that a quarter of it, :func:`quadrant`,
+  is a symmetry sector): every ring has a multiple of 4 particles
+  (``n_k = 4 round(2π r_k / 4ℓ)``), all at the half-pitch angles
+  ``(j + ½) 2π/n_k``, none on the axes, and a disk has no centre particle
+  (rings of thickness ``R/K`` from the centre: the first holds 4).
 - :func:`square`, :func:`hexagonal` — lattices clipped to the annulus
   ``r_in ≤ r < r_out`` (centres inside), every particle given the same
   volume ``area / n`` (the lattice's own cell volume differs from it by the
@@ -30,7 +36,7 @@ import math
 
 import numpy as np
 
-__all__ = ["radial", "square", "hexagonal", "rows", "annulus_area", "PACKINGS"]
+__all__ = ["radial", "radial4", "square", "hexagonal", "rows", "quadrant", "annulus_area", "PACKINGS"]
 
 
 def annulus_area(r_in, r_out):
@@ -63,6 +69,44 @@ def radial(r_in, r_out, spacing):
     return np.concatenate(pts), np.concatenate(vols)
 
 
+def radial4(r_in, r_out, spacing):
+    """Radial packing symmetric under ``x → -x`` and ``y → -y`` (module
+    docstring).  Returns ``(X [n, 2], V [n])``, ``n`` a multiple of 4."""
+    if not (0 <= r_in < r_out) or spacing <= 0:
+        raise ValueError(f"radial4 packing: need 0 <= r_in < r_out and spacing > 0 (got {r_in}, {r_out}, {spacing})")
+    K = max(1, int(round((r_out - r_in) / spacing)))
+    edges = np.linspace(r_in, r_out, K + 1)
+    pts, vols = [], []
+    for k in range(K):
+        a, b = edges[k], edges[k + 1]
+        rm = 0.5 * (a + b)
+        n = 4 * max(1, int(round(2 * math.pi * rm / (4 * spacing))))
+        th = 2 * math.pi * (np.arange(n) + 0.5) / n
+        pts.append(np.stack([rm * np.cos(th), rm * np.sin(th)], 1))
+        vols.append(np.full(n, math.pi * (b * b - a * a) / n))
+    return np.concatenate(pts), np.concatenate(vols)
+
+
+def quadrant(X, V):
+    """The particles of a packing with ``x > 0`` and ``y > 0`` (the quarter
+    sector between the symmetry planes ``x = 0`` and ``y = 0``).  Raises
+    ``ValueError`` if the packing is not symmetric under both mirrors or
+    has a particle on a plane (its own mirror image)."""
+    X, V = np.asarray(X), np.asarray(V)
+    ell = float(np.min(V)) ** (1.0 / X.shape[1])
+    if np.any(np.abs(X[:, :2]) < 1e-9 * max(ell, 1.0)):
+        raise ValueError("quadrant: a particle lies on a symmetry plane (x = 0 or y = 0)")
+    key = lambda P, W: np.lexsort(np.round(np.column_stack([P, W]) / (1e-9 * ell)).T)  # noqa: E731
+    for ax in (0, 1):
+        M = X.copy()
+        M[:, ax] = -M[:, ax]
+        a, b = key(X, V), key(M, V)
+        if not np.allclose(X[a], M[b], rtol=0, atol=1e-9 * ell) or not np.allclose(V[a], V[b], rtol=1e-12):
+            raise ValueError(f"quadrant: the packing is not symmetric under the mirror of axis {ax}")
+    q = (X[:, 0] > 0) & (X[:, 1] > 0)
+    return X[q], V[q]
+
+
 def _clip(P, r_in, r_out):
     r = np.linalg.norm(P, axis=1)
     X = P[(r >= r_in) & (r < r_out)]
@@ -93,7 +137,7 @@ def hexagonal(r_in, r_out, spacing):
     return _clip(np.concatenate(P), r_in, r_out)
 
 
-PACKINGS = {"radial": radial, "square": square, "hexagonal": hexagonal}
+PACKINGS = {"radial": radial, "radial4": radial4, "square": square, "hexagonal": hexagonal}
 
 
 def rows(packing, r_in, r_out, z0, z1, spacing):
