@@ -20,8 +20,24 @@ radius of the 2-D runs (the largest h), the charge's free ends, expanded to
 ``h = 4 h0``, gave every particle the partners of ``4×`` its own radius and
 the 3-D run ran out of memory.  The 2-D runs keep the global list
 (``products.search = global``; the two give the same rates to round-off,
-``tests/test_multilevel.py``).  No symmetry sector: the full cylinder.
-Measured numbers: README *Mock–Holt*.
+``tests/test_multilevel.py``).
+
+``mock.sector = quarter`` (2-D and 3-D): only ``x > 0, y > 0``, between the
+mirror planes ``x = 0`` and ``y = 0`` — a quarter of the particles.  The
+case and the products get mirror ghosts (the products' of every particle,
+the case's bonds across the planes); for the interface every case particle
+also has its 3 mirror images in the cross list, and the force on an image
+is reflected back onto its source (:class:`~jaxsph.solvers.coupling.Interface`).
+The packing must be symmetric under both mirrors with no particle on a
+plane: ``radial`` becomes ``radial4`` (rings of ``4n`` particles at half-pitch
+angles, no centre particle), ``square`` as it is, ``hexagonal`` refused.  The
+measures are those of the full problem: masses × 4; the through-wall crack
+and the fragments on the unfolded ring (:func:`unfold`); momentum only along
+z in 3-D (the planes push along x and y).  Without damage the quarter is the
+full run of the same packing to round-off (``tests/test_mock_holt.py``);
+with damage it imposes the mirror symmetry on the cracks (a flaw field
+folded into the quadrant), so its fragments are those of a mirror-symmetric
+ring.  Measured numbers: README *Mock–Holt*.
 
 **Fracture model**: the default rate-form Cochran–Banner bond damage with
 the ring problem's settings ``damage.softening = reference``,
@@ -405,7 +421,8 @@ class Monitor:
             leaked, _ = product_positions(x_ul, x_case, ell=self.ell)
             self.leaked_max = max(self.leaked_max, float(self.m_ul[leaked].sum() / self.m_ul.sum()))
             if self.quarter:
-                X4, nbr4, mask4, D4, _, _ = unfold(self.geom, self.n, D, np.zeros(self.n), np.zeros((self.n, 2)))
+                X4, nbr4, mask4, D4, _, _ = unfold(self.geom, self.n, D, np.zeros(self.n),
+                                                   np.zeros_like(self.X[: self.n]))
                 closed = ring_closed(X4, nbr4, mask4, D4)
             else:
                 closed = ring_closed(self.X, self.nbr, self.mask, D)
@@ -541,9 +558,16 @@ def plot_rings(plt, out, r, mon):
     lim = max(float(np.max(np.abs(s["x_case"][:, :2]))) for s in snaps) * 1.05
     X = np.asarray(g.X)
     for ax, s in zip(axs, snaps):
-        fr = find_fragments(g.nbr, g.mask, s["D"], g.ghost_src, g.mass, np.zeros_like(s["x_case"]))
+        if sim.meta.get("sector", "full") == "quarter":  # pieces of the full ring; colours of the quarter's copy
+            n_tl = sim.tl.static.n
+            _, nb4, mk4, D4, m4, v4 = unfold(g, n_tl, s["D"], g.mass, np.zeros_like(s["x_case"]))
+            fr = find_fragments(nb4, mk4, D4, np.zeros(0, int), m4, v4)
+            labels = fr.labels[:n_tl]
+        else:
+            fr = find_fragments(g.nbr, g.mask, s["D"], g.ghost_src, g.mass, np.zeros_like(s["x_case"]))
+            labels = fr.labels
         rng = np.random.default_rng(0)
-        col = rng.random(fr.n)[fr.labels]
+        col = rng.random(fr.n)[labels]
         xu, xc = s["x_ul"], s["x_case"]
         if xc.shape[1] == 3:  # 3-D: the slab of the case's middle row (reference z), products near it
             zm = 0.5 * (X[:, 2].min() + X[:, 2].max())
@@ -560,7 +584,8 @@ def plot_rings(plt, out, r, mon):
         ax.set_title(f"t = {s['t']:.1f} µs, {int(np.sum(fr.count >= 10))} pieces ≥ 10 particles", fontsize=9)
         ax.set_xlabel("x (cm)")
     axs[0].set_ylabel("y (cm)")
-    fig.suptitle("Mock–Holt 2-D: iron coloured by fragment, products grey")
+    quarter = " (quarter sector; pieces of the full ring)" if sim.meta.get("sector", "full") == "quarter" else ""
+    fig.suptitle(f"Mock–Holt {sim.meta['dim']}-D{quarter}: iron coloured by fragment, products grey")
     fig.tight_layout()
     fig.savefig(os.path.join(out, "rings.png"), dpi=110)
     plt.close(fig)
