@@ -31,6 +31,7 @@ def main(argv=None):
 
     from jaxsph import api
     from jaxsph.solvers import coupling, ulsph
+    from jaxsph.sph.ghosts import extended_positions
 
     b = json.load(open(a.bench))
     rows = []
@@ -47,7 +48,7 @@ def main(argv=None):
         st = sim.ul.carry.state
         nl, rb = ulsph.build_neighbours(st.x, st.h, sim.ul.params.kernel, sim.ul.geom, ust)
         ulc = ulsph.ULCarry(state=st, nl=nl, r_build=rb, errors=sim.ul.carry.errors, step=sim.ul.carry.step)
-        x_tl = coupling._ext_pos(sim.tl.geom.X + sim.tl.carry.state.u, sim.ip)
+        x_tl = extended_positions(sim.tl.geom.X + sim.tl.carry.state.u, sim.ip)
         xl = coupling._initial_cross_list(st, x_tl, sim.ul.params, sim.ul.geom, ust, sim.tl.geom, sim.tl.static.n,
                                           sim.ip, xs, xs.capacity)
         carry = coupling.CoupledCarry(ul=ulc, tl=sim.carry.tl, xl=xl, step=sim.carry.step)

@@ -161,8 +161,9 @@ def test_quarter_sector_equals_full_ring():
     round-off.  6 mm, 8 µs (the wall is driven from ≈ 4.8 µs), no damage:
     the wall-velocity history to 1e-9 relative, the energy error to 1e-12,
     the masses (the quarter's × 4) to 1e-12.  Then the measures of the
-    unfolded quarter (:func:`mock_holt.unfold`) against the full ring's, for
-    cuts given as rays from the axis: one ray at 40° in the quarter is four
+    unfolded quarter (:func:`mock_holt.unfold`, a :class:`mock_holt.Ring`)
+    against the full ring's, for cuts given as rays from the axis: one ray
+    at 40° in the quarter is four
     in the full ring (four equal pieces); the plane x = 0 (the quarter's bonds
     to its mirror ghosts across it) is the rays at 90° and 270° (two pieces)."""
     rf, sf = _sector_run("full")
@@ -191,10 +192,11 @@ def test_quarter_sector_equals_full_ring():
         fr = find_fragments(nbf, mkf, D, np.zeros(0, int), np.asarray(gf.mass), np.zeros((nf, 2)), n_real=nf)
         return mock_holt.ring_closed(Xf, nbf, mkf, D), np.sort(fr.mass)
 
+    ring = mock_holt.unfold(gq, nq)
+
     def measures_quarter(D):
-        X4, nb4, mk4, D4, m4, v4 = mock_holt.unfold(gq, nq, D, np.asarray(gq.mass), np.zeros((nq, 2)))
-        fr = find_fragments(nb4, mk4, D4, np.zeros(0, int), m4, v4)
-        return mock_holt.ring_closed(X4, nb4, mk4, D4), np.sort(fr.mass)
+        fr = ring.fragments(D, np.asarray(gq.mass), np.zeros((nq, 2)))
+        return ring.closed(D), np.sort(fr.mass)
 
     t = np.deg2rad(40.0)
     cases = [([], []), ([t, np.pi - t, np.pi + t, -t], [t]), ([np.pi / 2, 3 * np.pi / 2], "plane x")]

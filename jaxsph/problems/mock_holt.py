@@ -91,6 +91,7 @@ Gurney, energy balance).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -285,31 +286,67 @@ def _intact_pairs(nbr, mask, D, n):
     return i, np.asarray(nbr)[i, k]
 
 
-def unfold(g, n, D, mass, v):
+@dataclasses.dataclass(frozen=True)
+class Ring:
+    """The case's bond graph as the full ring the run stands for (the
+    through-wall crack, the fragments): the geometry's own for the full
+    circle, or a quarter sector unfolded into its 4 mirror copies
+    (:func:`unfold`).  ``X [copies n, d]`` reference positions, ``nbr``,
+    ``mask`` their bonds, ``R [copies n, d]`` each copy's reflection;
+    ``ghost_src`` the remaining mirror ghosts (none once unfolded)."""
+
+    X: np.ndarray
+    nbr: np.ndarray
+    mask: np.ndarray
+    R: np.ndarray
+    ghost_src: np.ndarray
+    copies: int
+    n: int
+
+    @classmethod
+    def of(cls, sim) -> "Ring":
+        g, n = sim.tl.geom, sim.tl.static.n
+        if sim.meta.get("sector", "full") == "quarter":
+            return unfold(g, n)
+        X = np.asarray(g.X)[:n]
+        return cls(X, np.asarray(g.nbr), np.asarray(g.mask), np.ones_like(X), np.asarray(g.ghost_src), 1, n)
+
+    def bonds(self, D):
+        """A bond array ``[n, K]`` of the run, on the ring's bonds."""
+        return np.tile(np.asarray(D), (self.copies, 1))
+
+    def closed(self, D) -> bool:
+        return ring_closed(self.X, self.nbr, self.mask, self.bonds(D))
+
+    def fragments(self, D, mass, v):
+        """:func:`~jaxsph.damage.fragments.find_fragments` of the ring; the
+        labels of the run's own particles are ``labels[:n]``."""
+        from ..damage.fragments import find_fragments
+
+        return find_fragments(self.nbr, self.mask, self.bonds(D), self.ghost_src,
+                              np.tile(np.asarray(mass)[: self.n], self.copies),
+                              np.tile(np.asarray(v), (self.copies, 1)) * self.R, n_real=self.copies * self.n)
+
+
+def unfold(g, n) -> Ring:
     """The quarter sector's case as the full ring it stands for: four mirror
     copies ``c`` (``c & 1``: x reflected, ``c & 2``: y reflected) of the ``n``
     real particles, particle ``i`` of copy ``c`` at index ``c n + i``.  A
     bond to a mirror ghost (source ``s``, reflection ``σ``) joins copy ``c``
-    to ``s`` in the copy reflected by ``σ`` as well.  ``g`` the TL geometry
-    (reference ``X``, ``nbr``, ``mask``, ``ghost_src``, ``ghost_sign``).
-    Returns ``(X, nbr, mask, D, mass, v)`` of ``4 n`` particles with real
-    partners only (:func:`ring_closed`, :func:`~jaxsph.damage.fragments.find_fragments`)."""
+    to ``s`` in the copy reflected by ``σ``.  ``g`` the TL geometry
+    (reference ``X``, ``nbr``, ``mask``, ``ghost_src``, ``ghost_sign``)."""
     X = np.asarray(g.X)[:n]
-    nbr, mask, D = np.asarray(g.nbr), np.asarray(g.mask), np.asarray(D)
+    nbr, mask = np.asarray(g.nbr), np.asarray(g.mask)
     src, sg = np.asarray(g.ghost_src), np.asarray(g.ghost_sign)
     ghost = nbr >= n
     gi = np.where(ghost, nbr - n, 0)
     part = np.where(ghost, src[gi] if len(src) else 0, nbr)
     flip = np.where(ghost, (sg[gi, 0] < 0).astype(int) + 2 * (sg[gi, 1] < 0).astype(int) if len(src) else 0, 0)
-    Xs, nb, vs = [], [], []
-    for c in range(4):
-        r = np.ones(X.shape[1])
-        r[0], r[1] = (-1.0 if c & 1 else 1.0), (-1.0 if c & 2 else 1.0)
-        Xs.append(X * r)
-        vs.append(np.asarray(v) * r)
-        nb.append((c ^ flip) * n + part)
-    return (np.concatenate(Xs), np.concatenate(nb), np.tile(mask, (4, 1)), np.tile(D, (4, 1)),
-            np.tile(np.asarray(mass)[:n], 4), np.concatenate(vs))
+    R = np.ones((4, X.shape[1]))
+    R[1::2, 0] = -1.0  # c & 1
+    R[2:, 1] = -1.0  # c & 2
+    return Ring(X=np.concatenate([X * r for r in R]), nbr=np.concatenate([(c ^ flip) * n + part for c in range(4)]),
+                mask=np.tile(mask, (4, 1)), R=np.repeat(R, n, axis=0), ghost_src=np.zeros(0, int), copies=4, n=n)
 
 
 def ring_closed(X, nbr, mask, D) -> bool:
@@ -400,9 +437,7 @@ class Monitor:
 
     def __init__(self, sim, snap_times):
         self.X = np.asarray(sim.tl.geom.X)
-        self.nbr, self.mask = np.asarray(sim.tl.geom.nbr), np.asarray(sim.tl.geom.mask)
-        self.geom, self.n = sim.tl.geom, sim.tl.static.n
-        self.quarter = sim.meta.get("sector", "full") == "quarter"
+        self.ring = Ring.of(sim)
         self.m_ul = np.asarray(sim.ul.geom.mass)
         self.ell = float(sim.meta["spacing"])
         self.fracture_time = None
@@ -420,13 +455,7 @@ class Monitor:
         if self.fracture_time is None:
             leaked, _ = product_positions(x_ul, x_case, ell=self.ell)
             self.leaked_max = max(self.leaked_max, float(self.m_ul[leaked].sum() / self.m_ul.sum()))
-            if self.quarter:
-                X4, nbr4, mask4, D4, _, _ = unfold(self.geom, self.n, D, np.zeros(self.n),
-                                                   np.zeros_like(self.X[: self.n]))
-                closed = ring_closed(X4, nbr4, mask4, D4)
-            else:
-                closed = ring_closed(self.X, self.nbr, self.mask, D)
-            if not closed:
+            if not self.ring.closed(D):
                 self.fracture_time = t
         while self.snap_times and t >= self.snap_times[0] - 1e-9:
             self.snap_times.pop(0)
@@ -455,15 +484,9 @@ def simulate(sim, res, out=None, cfg_toml=None, argv=None, raise_on_error=True):
 
 
 def fragments(sim):
-    """Fragments of the case; of the full ring (:func:`unfold`) for a quarter
-    sector."""
-    from ..damage.fragments import find_fragments
-
-    g, st = sim.tl.geom, sim.tl.carry.state
-    if sim.meta.get("sector", "full") == "quarter":
-        _, nbr4, mask4, D4, m4, v4 = unfold(g, sim.tl.static.n, st.D, g.mass, st.v)
-        return find_fragments(nbr4, mask4, D4, np.zeros(0, int), m4, v4)
-    return find_fragments(g.nbr, g.mask, st.D, g.ghost_src, g.mass, st.v, n_real=sim.tl.static.n)
+    """Fragments of the case, as pieces of the full ring (:class:`Ring`)."""
+    st = sim.tl.carry.state
+    return Ring.of(sim).fragments(st.D, sim.tl.geom.mass, st.v)
 
 
 def measure(r, mon):
@@ -545,8 +568,6 @@ def write_run(out, cfg_toml, r, summ, mon, argv=None):
 
 
 def plot_rings(plt, out, r, mon):
-    from ..damage.fragments import find_fragments
-
     sim = r.sim
     g = sim.tl.geom
     snaps = mon.snaps
@@ -558,16 +579,9 @@ def plot_rings(plt, out, r, mon):
     lim = max(float(np.max(np.abs(s["x_case"][:, :2]))) for s in snaps) * 1.05
     X = np.asarray(g.X)
     for ax, s in zip(axs, snaps):
-        if sim.meta.get("sector", "full") == "quarter":  # pieces of the full ring; colours of the quarter's copy
-            n_tl = sim.tl.static.n
-            _, nb4, mk4, D4, m4, v4 = unfold(g, n_tl, s["D"], g.mass, np.zeros_like(s["x_case"]))
-            fr = find_fragments(nb4, mk4, D4, np.zeros(0, int), m4, v4)
-            labels = fr.labels[:n_tl]
-        else:
-            fr = find_fragments(g.nbr, g.mask, s["D"], g.ghost_src, g.mass, np.zeros_like(s["x_case"]))
-            labels = fr.labels
+        fr = mon.ring.fragments(s["D"], g.mass, np.zeros_like(s["x_case"]))  # pieces of the full ring
         rng = np.random.default_rng(0)
-        col = rng.random(fr.n)[labels]
+        col = rng.random(fr.n)[fr.labels[: mon.ring.n]]
         xu, xc = s["x_ul"], s["x_case"]
         if xc.shape[1] == 3:  # 3-D: the slab of the case's middle row (reference z), products near it
             zm = 0.5 * (X[:, 2].min() + X[:, 2].max())

@@ -149,6 +149,7 @@ def _with_flaws(sim, X, R, size, scatter, seed, fold=False):
     rng = np.random.default_rng(seed + 7919)
     fac = np.clip(1.0 + scatter * rng.standard_normal(n_bin), 0.5, 1.5)
     src, sign, off = np.asarray(g.ghost_src), np.asarray(g.ghost_sign), np.asarray(g.ghost_offset)
+    # sph.ghosts.extended_positions in NumPy, in X's own precision (float64 also in a float32 run)
     Xe = np.concatenate([X, X[src] * sign + off]) if len(src) else X
     mid = 0.5 * (X[:, None, :] + Xe[nbr])
     if fold:

@@ -65,6 +65,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ..sph.ghosts import extend_scalar, extend_vector, extended_positions, make_ghosts
 from ..sph.linalg import det
 from ..sph.neighbours import _compact, _hash, _list_counts, _scan_buckets
 from ..time import step as tlstep
@@ -123,50 +124,33 @@ class Interface(eqx.Module):
     ``beta``; ``enabled`` switches the whole coupling off (the two solvers
     then run side by side, uncoupled: a test device).
 
-    Symmetry planes: ``img_src [G]``, ``img_sign [G, d]``, ``img_offset
-    [G, d]`` are mirror images of *every* TL particle through the planes
-    (:func:`jaxsph.sph.ghosts.make_ghosts` with an infinite band, as the UL
-    solver's own ghosts), appended to the TL targets of the cross list; a
-    product particle then meets the case across a plane as it would the
+    Symmetry planes: ``ghost_src [G]``, ``ghost_sign [G, d]``,
+    ``ghost_offset [G, d]`` are mirror images of *every* TL particle through
+    the planes (:func:`jaxsph.sph.ghosts.make_ghosts` with an infinite band,
+    as the UL solver's own ghosts; extended by the ``extend_*`` functions of
+    :mod:`jaxsph.sph.ghosts`), appended to the TL targets of the cross list:
+    a product particle then meets the case across a plane as it would the
     other half of the full problem, and the force on an image is reflected
-    back onto its source (:func:`_fold`).  ``G = 0``: no planes."""
+    back onto its source (:func:`_fold`).  ``G = 0``: no planes.  (Not the
+    TL body's own ghosts, which are only those within a bond's reach.)"""
 
     stiffness: jax.Array
     gamma: jax.Array
     alpha: jax.Array
     beta: jax.Array
-    img_src: jax.Array
-    img_sign: jax.Array
-    img_offset: jax.Array
+    ghost_src: jax.Array
+    ghost_sign: jax.Array
+    ghost_offset: jax.Array
     enabled: bool = eqx.field(static=True, default=True)
-
-
-def _ext_pos(x, ip):
-    """``[Nt, d] -> [Nt + G, d]``: TL positions and their mirror images."""
-    if ip.img_src.shape[0] == 0:
-        return x
-    return jnp.concatenate([x, x[ip.img_src] * ip.img_sign + ip.img_offset])
-
-
-def _ext_vec(v, ip):
-    if ip.img_src.shape[0] == 0:
-        return v
-    return jnp.concatenate([v, v[ip.img_src] * ip.img_sign])
-
-
-def _ext_scalar(a, ip):
-    if ip.img_src.shape[0] == 0:
-        return a
-    return jnp.concatenate([a, a[ip.img_src]])
 
 
 def _fold(f, ip, n):
     """``[Nt + G, d] -> [Nt, d]``: the force on each image, reflected, added
     to its source (the force the source feels from the mirrored product
     particle)."""
-    if ip.img_src.shape[0] == 0:
+    if ip.ghost_src.shape[0] == 0:
         return f
-    return f[:n].at[ip.img_src].add(f[n:] * ip.img_sign)
+    return f[:n].at[ip.ghost_src].add(f[n:] * ip.ghost_sign)
 
 
 class InterfaceForces(NamedTuple):
@@ -323,15 +307,15 @@ def coupled_step(c: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip: Interface, x
     nl, r_build = ulsph._refresh(ul, ulp.kernel, ulg, uls)
     r = ulsph.rates(st, nl, ulp, ulg, uls)
     n_tl = tls.n
-    x_tl = _ext_pos(_tl_positions(tl.state, tlg), ip)
+    x_tl = extended_positions(_tl_positions(tl.state, tlg), ip)
     if ip.enabled:
         xl = _refresh_cross(c.xl, st, x_tl, (ulp, ulg, uls, tlg, n_tl, ip, xs))
-        itf = interface_forces(st, r.c, ulp, ulg, uls, x_tl, _ext_vec(tl.state.v, ip),
-                               _ext_scalar(_tl_volumes(tl.state, tlg, n_tl), ip),
-                               _ext_scalar(tlg.spacing[:n_tl], ip), xl, ip)
+        itf = interface_forces(st, r.c, ulp, ulg, uls, x_tl, extend_vector(tl.state.v, ip),
+                               extend_scalar(_tl_volumes(tl.state, tlg, n_tl), ip),
+                               extend_scalar(tlg.spacing[:n_tl], ip), xl, ip)
         tl_new, (pe_tl, ke_tl) = tlstep.step(tl, tlp, tlg, tls, f_ext=_fold(itf.f_tl, ip, n_tl))
-        v_half = _ext_vec(tl_new.state.v, ip)
-        v_mid = 0.5 * (_ext_vec(tl.state.v, ip) + v_half)
+        v_half = extend_vector(tl_new.state.v, ip)
+        v_mid = 0.5 * (extend_vector(tl.state.v, ip) + v_half)
         cpl = ulsph.Coupling(G=itf.G, w_rho=itf.w_rho, w_heat=itf.w_heat, u_half=v_half[xl.idx], u_mid=v_mid[xl.idx])
         up = ulsph.integrate(st, r, nl, ulp, ulg, uls, f_ext=itf.f_ul, coupling=cpl)
         dt_stable = jnp.minimum(r.dt_stable, itf.dt_stable)
@@ -419,17 +403,15 @@ def couple(ul_sim, tl_sim, *, stiffness=None, gamma=1.0, alpha=None, beta=None, 
         else:
             c = np.asarray(ulsph.sound_speed(ul_sim.state, ulp, ulg, uls))
             stiffness = float(np.max(np.asarray(ul_sim.state.rho) * c**2))
-    from ..sph.ghosts import make_ghosts
-
     img = make_ghosts(np.asarray(tlg.X)[: tls.n], tuple(symmetry_planes), np.inf)
     ip = Interface(stiffness=f(stiffness), gamma=f(gamma), alpha=f(ulp.alpha if alpha is None else alpha),
-                   beta=f(ulp.beta if beta is None else beta), img_src=jnp.asarray(img.src, jnp.int32),
-                   img_sign=f(img.sign), img_offset=f(img.offset), enabled=bool(enabled))
+                   beta=f(ulp.beta if beta is None else beta), ghost_src=jnp.asarray(img.src, jnp.int32),
+                   ghost_sign=f(img.sign), ghost_offset=f(img.offset), enabled=bool(enabled))
     dt = float(dt) if dt is not None else min(float(ulp.dt), float(tl_sim.params.dt))
     ul_sim = dataclasses.replace(ul_sim, params=eqx.tree_at(lambda p: p.dt, ulp, f(dt)))
     tl_sim = dataclasses.replace(tl_sim, params=eqx.tree_at(lambda p: p.dt, tl_sim.params, f(dt)))
     n_tl = tls.n
-    x_tl = _ext_pos(_tl_positions(tl_sim.state, tlg), ip)
+    x_tl = extended_positions(_tl_positions(tl_sim.state, tlg), ip)
     ell = float(np.min(np.asarray(tlg.spacing[:n_tl])))
     _, r_new = _cross_radius(ul_sim.state, ulg, uls, ulp, tlg, ip, n_tl, 0.3)
     cellcap = 2 * int(math.ceil(float(r_new) / ell)) ** uls.dim + 8
@@ -526,7 +508,7 @@ def _reallocate(sim: CoupledSimulation, start: CoupledCarry, new: CoupledCarry):
         else:
             xs = dataclasses.replace(xs, cell_capacity=2 * xs.cell_capacity)
     n_tl = tl.static.n
-    x_tl = _ext_pos(_tl_positions(c.tl.state, tl.geom), sim.ip)
+    x_tl = extended_positions(_tl_positions(c.tl.state, tl.geom), sim.ip)
     xl = _initial_cross_list(c.ul.state, x_tl, ul.params, ul.geom, ul.static, tl.geom, n_tl, sim.ip, xs, xs.capacity)
     c = CoupledCarry(ul=c.ul, tl=c.tl, xl=xl, step=c.step)
     return dataclasses.replace(sim, ul=ul, tl=tl, xs=xs), c
