@@ -1,7 +1,8 @@
-# The docs site: `mkdocs build` (README, *Documentation*).  The user guide is the
-# README itself (docs/hooks.py renders it as the home page); the API reference
-# comes from the docstrings (mkdocstrings); the notebooks are shown as committed,
-# with their outputs (mkdocs-jupyter, not executed here: docs/execute_notebooks.py).
+# The docs site: `mkdocs build`.  The home page is the README (docs/hooks.py
+# renders it); one page per topic under docs/; measured tables with a JSON
+# source are rendered from it (docs/hooks.py); the API reference comes from the
+# docstrings (mkdocstrings); the notebooks are shown as committed, with their
+# outputs (mkdocs-jupyter, not executed here: docs/execute_notebooks.py).
 site_name: jaxsph
 site_description: Differentiable Total-Lagrangian SPH for metals under shock (JAX)
 docs_dir: docs
@@ -16,12 +17,24 @@ exclude_docs: |
   *.py
   notebooks/fit_nb03/
 nav:
-  - User guide: index.md
+  - Home: index.md
+  - User guide: guide.md
+  - Theory: theory.md
+  - Models: models.md
+  - Problems: problems.md
+  - Calibration: calibration.md
+  - Validation: validation.md
+  - Benchmarks: benchmarks.md
+  - Architecture: architecture.md
   - API reference:
       - Python API and command line: api.md
+      - Configuration, state, builder: api_core.md
+      - SPH machinery: api_sph.md
+      - Materials: api_materials.md
+      - Damage and fragments: api_damage.md
+      - Time stepping, solvers, boundaries: api_time.md
+      - Devices, ensembles, restart: api_parallel.md
       - Output files: output.md
-      - Problems: problems.md
-      - Calibration: calibration.md
   - Notebooks:
       - Plate impact: notebooks/01_plate_impact.ipynb
       - Spall: notebooks/02_spall.ipynb
@@ -34,6 +47,10 @@ markdown_extensions:
       permalink: true
   - admonition
   - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 plugins:
   - search
   - mkdocs-jupyter:
