@@ -70,7 +70,7 @@ def test_no_lab_notebook_in_prose():
         "a developer's machine path": r"/work/",
         "a date": r"\b20\d\d-[01]\d-[0-3]\d\b",
         "a commit hash": r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b",
-        "the old spec name": r"\bSPEC §",
+        "the old spec name": r"\bSPE[C] §",  # (bracketed: a sed of the name leaves it)
     }
     for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
         text = path.read_text()
