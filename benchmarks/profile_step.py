@@ -2,7 +2,7 @@
 
 Builds the 3-D OFHC copper block of ``benchmarks/throughput.py`` (same
 lattice, material, deforming velocity field, contact on), then times each
-named sub-step of :func:`jaxsph.time.step.step` (SPEC §3) jitted on its own,
+named sub-step of :func:`jaxsph.time.step.step` (theory §3) jitted on its own,
 the whole step jitted, and a ``lax.scan`` of steps (:func:`advance`), each
 the median of ``--reps`` calls with :func:`jax.block_until_ready`.  Prints
 one table and the XLA cost analysis (flops, bytes accessed) of the jitted

@@ -1,6 +1,6 @@
 """Trace misfit: a smooth interpolant of the model trace and a windowed loss.
 
-The experiment's time zero is unknown (SPEC §8, Panov case), so a model trace
+The experiment's time zero is unknown (theory §8, Panov case), so a model trace
 is compared with a measured one after a time shift, with the convention
 
     t_model = t_meas + t_shift            (both in µs)
@@ -116,7 +116,7 @@ def default_window(t_meas, y_meas, *, frac=0.2, before_us=0.5, after_us=2.9):
     """The window of the initial pulse, pull-back and spall reload.
 
     Following the thesis' comparison of the Panov gauge over its first few µs
-    (SPEC §8): from ``before_us`` before the first time the measured stress
+    (theory §8): from ``before_us`` before the first time the measured stress
     reaches ``frac`` of its maximum (linearly interpolated between samples)
     to ``after_us`` after it.
 

@@ -8,11 +8,11 @@ partitioner, which all-gathers the whole gathered array.  Here
 :func:`jaxsph.time.step.step` on its own rows, with:
 
 1. **A static halo** (:func:`build`, numpy, at set-up).  The TL-SPH bonds
-   are fixed at t = 0 (SPEC §2), so the remote rows that shard ``r``'s
+   are fixed at t = 0 (theory §2), so the remote rows that shard ``r``'s
    bonds read are known once: the real partners ``nbr`` outside the slab,
-   the sources of the mirror ghosts its bonds reach (SPEC §6), and the rows
+   the sources of the mirror ghosts its bonds reach (theory §6), and the rows
    holding the other copies of its bonds (``partner_row``: the damage and
-   the force's partner term, SPEC §2, §5).  They are grouped by the shard
+   the force's partner term, theory §2, §5).  They are grouped by the shard
    that owns them, at the offset ``o = (s - r) mod k``; each offset with
    traffic is one ``lax.ppermute`` of ``S_o`` rows (the largest need at that
    offset, padded), so a shard sends and receives ``H = Σ_o S_o`` rows per
@@ -29,7 +29,7 @@ partitioner, which all-gathers the whole gathered array.  Here
    and finiteness checks combine the shards' first violations
    (:func:`global_errors`).  Materials are evaluated per row by material
    index (a slab may hold two bodies).
-4. **Contact** (SPEC §6): the list rows stay with their particles; the
+4. **Contact** (theory §6): the list rows stay with their particles; the
    candidates *and* the contact force read all-gathered positions and
    velocities (:func:`contact_forces`): contact pairs are not fixed at
    set-up, so no static halo covers them.  With particle contact on, the
@@ -248,7 +248,7 @@ def _global_ext(a, h, offset=False):
 
 
 def contact_forces(st, bw, clist, params, geom, static, x):
-    """One shard's particle contact (SPEC §6; module docstring, 4): the list
+    """One shard's particle contact (theory §6; module docstring, 4): the list
     rebuilt from the all-gathered positions when a particle has moved half
     the skin (the same decision on every shard), the force of each own row
     over its listed partners.  Returns ``(f_spring, f_damp, pe, clist,

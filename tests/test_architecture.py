@@ -74,7 +74,7 @@ def test_every_damage_choice_runs_and_conserves_momentum(choices):
     """Each registry choice builds into the same step: a coarse 1-D Panov
     shot (0.5 mm) to 7 µs spalls (some bond fully or partly damaged) and
     conserves linear momentum to round-off (1e-12 of the flyer's), with or
-    without damage (SPEC §2: the pair force is antisymmetric)."""
+    without damage (theory §2: the pair force is antisymmetric)."""
     cfg = api.config_for("panov", sph__spacing="0.5 mm", run__t_end=7.0, run__output_dt=0.1, **choices)
     r = api.simulate(cfg)
     D = np.asarray(r.sim.carry.state.D)

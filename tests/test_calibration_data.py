@@ -299,7 +299,7 @@ def test_laplace_flags_ill_conditioning():
 # acoustic spall estimate
 # --------------------------------------------------------------------------
 
-CU = (8.924, 3.94)      # g/cm³, km/s (SPEC §8 OFHC Cu)
+CU = (8.924, 3.94)      # g/cm³, km/s (theory §8 OFHC Cu)
 PMMA = (1.18, 2.18)     # g/cm³, km/s
 
 

@@ -1,4 +1,4 @@
-"""Bond-damage laws: one step against a hand calculation (SPEC §5)."""
+"""Bond-damage laws: one step against a hand calculation (theory §5)."""
 
 import dataclasses
 

@@ -2,7 +2,7 @@
 thesis``, ``damage.area = constant``, ``damage.break = maximum | angular``,
 ``damage.model = mod-a | mod-b | cochran-banner-total``.  Each: one damage
 step of a uniformly loaded Panov target, built through the config, against
-the SPEC §5 formula evaluated here in numpy.
+the theory §5 formula evaluated here in numpy.
 
 The simulation is built through ``api.build`` (the config keys stay); the one
 internal call, the damage update, goes through :func:`_damage_step` so that
@@ -29,7 +29,7 @@ def _build(dim=1, **sets):
 
 
 def _damage_step(sim, st):
-    """One damage update (SPEC §5) from state ``st``: ``(D, flag, S)`` as numpy."""
+    """One damage update (theory §5) from state ``st``: ``(D, flag, S)`` as numpy."""
     x = sim.geom.X + st.u
     out = sim.params.damage.update(st, sim.geom, sim.params, sim.static, extended_positions(x, sim.geom), x,
                                    det(st.F))[:3]
@@ -61,7 +61,7 @@ def _target(sim):
 def test_initiation_thesis_includes_shear():
     """2-D, uniform σ = −p I + τ (e_x e_y + e_y e_x) with tension −p = Σ/2
     and τ = Σ: per bond, ``normal`` flags when n·σ·n > Σ, ``thesis`` when
-    |σn| sign(σn·n) > Σ, with T_ij = (T_i + T_j)/2 and T_j from −n (SPEC §5);
+    |σn| sign(σn·n) > Σ, with T_ij = (T_i + T_j)/2 and T_j from −n (theory §5);
     a partner across a symmetry plane is a mirror ghost, whose stress is
     reflected (τ → −τ).  Along x the normal traction is Σ/2 (no flag) but
     |σn| = 1.118 Σ (thesis flags); along the diagonal both are 1.5 Σ.  Flags
@@ -91,7 +91,7 @@ def test_initiation_thesis_includes_shear():
 
 
 def test_constant_area_cochran_banner_thesis_one_step():
-    """``area = constant`` (A = damage.constant_area = 0.5 cm², SPEC §5
+    """``area = constant`` (A = damage.constant_area = 0.5 cm², theory §5
     [§8.4.2.2]): thesis law, flagged bond, ΔD = (dV/A / D_crit)^{2/3},
     dV = Δt/2 (V_i + V_j) tr d with V = V0 (J = 1); 1e-12 relative."""
     sim = _build(1, model="cochran-banner-thesis", area="constant", constant_area="0.5 cm^2")
@@ -118,7 +118,7 @@ def stretched():
 
 def _stretch(sim, rate=0.01):
     """Bond length now (reference, u = 0) and one step earlier,
-    l^{n-1} = |ΔX − Δt ΔV| = l (1 − ε̇ Δt) (SPEC §5, Modifications A/B)."""
+    l^{n-1} = |ΔX − Δt ΔV| = l (1 − ε̇ Δt) (theory §5, Modifications A/B)."""
     l = np.linalg.norm(np.asarray(sim.geom.dX), axis=-1)
     l = np.where(np.asarray(sim.geom.mask), l, 1.0)  # padding slots: any positive length
     return l, l * (1.0 - rate * float(sim.params.dt))
@@ -235,7 +235,7 @@ def test_break_angular_cone(theta, within):
 
 def test_initiation_mean_stress_ignores_deviator():
     """``damage.initiation = mean``: T_i = −p_i, so T_ij = −(p_i + p_j)/2
-    (SPEC §5 with the mean stress as the end traction), whatever the bond's
+    (theory §5 with the mean stress as the end traction), whatever the bond's
     direction and the deviatoric stress.  2-D: with shear τ = 2Σ and
     tension −p = 0.9 Σ no bond flags (``normal`` flags the diagonals at
     2.9 Σ); with a pressure varying along x from −0.5 Σ to −1.5 Σ the flags

@@ -1,4 +1,4 @@
-"""Programmed burn and detonation problems (SPEC §4 *Explosives*, §8;
+"""Programmed burn and detonation problems (theory §4 *Explosives*, §8;
 thesis §4.7.1, §6.1)."""
 
 import jax.numpy as jnp
@@ -38,7 +38,7 @@ def _run(spacing, dtype="float64"):
 
 
 def test_detonation_1d_cj_pressure_and_speed():
-    """Comp B column lit at a rigid wall, 0.5 mm spacing, 8 µs (SPEC §8:
+    """Comp B column lit at a rigid wall, 0.5 mm spacing, 8 µs (theory §8:
     D 0.798 cm/µs, P_CJ 29.5 GPa): front speed within 2 % of D (measured
     +0.2 %), the mean peak pressure over the second half of the run within
     8 % of P_CJ (measured 0.96; it still rises at 0.5 mm: 0.86 / 0.96 /

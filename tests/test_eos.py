@@ -1,6 +1,6 @@
 """The JWL and ideal-gas EOS, reached from a config (``materials.NAME.eos``):
 pressures at a few states against hand values, and the Chapman–Jouguet state
-of the Comp B JWL set (SPEC §8) against its published P_CJ and D."""
+of the Comp B JWL set (theory §8) against its published P_CJ and D."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -10,7 +10,7 @@ from jaxsph import api, materials
 from jaxsph.config import ConfigError
 from jaxsph.materials.eos import JWL, IdealGas
 
-# SPEC §8 (thesis §6.2), Mbar / g/cc / cm/µs
+# theory §8 (thesis §6.2), Mbar / g/cc / cm/µs
 COMP_B = dict(rho0=1.717, P_CJ=0.295, D=0.798, E0=0.085, A=5.242, B=0.07678, R1=4.20, R2=1.10, omega=0.34)
 
 
@@ -41,7 +41,7 @@ def comp_b_from_config():
 def test_jwl_from_config_pressure_at_states(comp_b_from_config):
     """``materials.pmma.eos = jwl`` with the Comp B constants given in Mbar:
     the built EOS is JWL and its pressure at (V, E) = (1, E0), (0.5, 0.2),
-    (2, 0.01) Mbar equals the SPEC §4 formula evaluated by hand (numpy, float64)
+    (2, 0.01) Mbar equals the theory §4 formula evaluated by hand (numpy, float64)
     to 1e-13 relative (round-off)."""
     eos = comp_b_from_config.eos
     assert isinstance(eos, JWL)

@@ -1,7 +1,7 @@
 """Every EOS reachable from a config (Mie–Grüneisen, linear, JWL, ideal gas):
 pressure and isentropic sound speed ``c² = K_s/ρ`` (``eos_bulk_modulus``)
 at compressed, stretched and energetic states against hand values computed
-here in numpy from the SPEC §4 / DYNA3D formulas; the Chapman–Jouguet state
+here in numpy from the theory §4 / DYNA3D formulas; the Chapman–Jouguet state
 of the Comp B and TNT JWL sets; bodies of JWL / ideal-gas material start with
 E = E0."""
 
@@ -13,7 +13,7 @@ from jaxsph import api, materials
 from jaxsph.materials.eos import JWL, IdealGas, LinearPolynomial, MieGruneisen, eos_bulk_modulus
 from jaxsph.materials.library import LIBRARY
 
-# SPEC §8 (thesis §6.2): P_CJ Mbar, D cm/µs, rho0 g/cc
+# theory §8 (thesis §6.2): P_CJ Mbar, D cm/µs, rho0 g/cc
 CJ = {"comp_b": dict(rho0=1.717, P_CJ=0.295, D=0.798), "tnt": dict(rho0=1.630, P_CJ=0.210, D=0.693)}
 
 
@@ -40,7 +40,7 @@ def _K_hand(p_of, J, E, h=1e-6):
     return -J * (dpdJ - p * dpdE)
 
 
-# ---- Mie–Grüneisen (DYNA3D EOS 4, SPEC §4) ----------------------------------
+# ---- Mie–Grüneisen (DYNA3D EOS 4, theory §4) ----------------------------------
 
 def _gruneisen_hand(rho0, C, S1, S2, S3, g0, a):
     def p(J, E):
@@ -121,7 +121,7 @@ def test_jwl_pressure_and_sound_speed(name):
 
 @pytest.mark.parametrize("name", ["comp_b", "tnt"])
 def test_jwl_chapman_jouguet_state(name):
-    """The CJ point of the published D and P_CJ (SPEC §8, thesis §6.2; the
+    """The CJ point of the published D and P_CJ (theory §8, thesis §6.2; the
     thesis' sets; a secondary listing of Dobratz & Crawford's LLNL
     Explosives Handbook (1985) has the same Comp B A, B, R1, R2, E0 with
     ω = 0.35, which misses P_CJ by +1.6e-3 — outside the tolerance below, so

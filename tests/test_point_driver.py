@@ -3,7 +3,7 @@
 Perfect plasticity (``E_p = 0``) and linear hardening have exact answers on
 each path (small-step radial return is exact for linear hardening, and the
 strain is logarithmic, so the answers hold at finite strain); the heating
-test checks SPEC §4's ``Ṫ = χ σ_eq ε̇_p / (ρ C_p)``.
+test checks theory §4's ``Ṫ = χ σ_eq ε̇_p / (ρ C_p)``.
 """
 
 import equinox as eqx
@@ -72,7 +72,7 @@ def test_uniaxial_stress_linear_hardening():
 def test_adiabatic_heating_is_taylor_quinney_plastic_work(Ep, rtol):
     """Pure shear of copper with c_p 385 J/(kg K) and χ 0.9 (J = 1, so no
     isentropic term): ``T - T0 = χ W_p / (ρ0 c_p)`` with the closed-form
-    plastic work ``W_p = σ0 ε_p + E_p ε_p²/2`` (SPEC §4).  Exact to 1e-10
+    plastic work ``W_p = σ0 ε_p + E_p ε_p²/2`` (theory §4).  Exact to 1e-10
     for a constant flow stress; with hardening the step's work uses the
     end-of-step flow stress (first order), 2e-3 at 400 steps."""
     cu = _cu(Ep=Ep, cp=385.0, taylor_quinney=0.9, T0=300.0)

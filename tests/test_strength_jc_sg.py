@@ -1,4 +1,4 @@
-"""Johnson–Cook and Steinberg–Guinan strength (issue #12 item 1; SPEC §4,
+"""Johnson–Cook and Steinberg–Guinan strength (issue #12 item 1; theory §4,
 thesis §4.2–4.3): closed forms, limits, melt, the radial return's
 consistency, parameter gradients, and a 1-D SPH run of each."""
 
@@ -42,7 +42,7 @@ def _jc_closed(eps, rate_per_s, T, A=90.0, B=292.0, n=0.31, C=0.025, m=1.09, Tm=
     (0.0, 0.0, 300.0), (0.05, 1e3, 300.0), (0.3, 1e5, 600.0), (1.2, 0.5, 900.0), (0.1, 1e4, 250.0)])
 def test_jc_flow_stress_matches_closed_form(eps, rate_per_s, T):
     """``σ_y`` of ofhc_copper_jc (Johnson & Cook 1983 Table 1) against the
-    closed form of SPEC §4 with ε̇* = max(ε̇/ε̇_0, 1) and T* clipped to [0, 1]
+    closed form of theory §4 with ε̇* = max(ε̇/ε̇_0, 1) and T* clipped to [0, 1]
     (T = 250 K and ε̇ = 0.5/s exercise the clamps), float64, rtol 1e-13."""
     jc = _model("ofhc_copper_jc")
     got = float(jc.flow_stress(_pt([eps], rate_per_s * 1e-6, T))[0])
@@ -50,7 +50,7 @@ def test_jc_flow_stress_matches_closed_form(eps, rate_per_s, T):
 
 
 def test_jc_limits_and_melt():
-    """Known limits (SPEC §4): at ε̇* = 1 and T* = 0, σ_y = A + B ε^n
+    """Known limits (theory §4): at ε̇* = 1 and T* = 0, σ_y = A + B ε^n
     (rtol 1e-14); at and above T_m = 1356 K, σ_y = 0 exactly; G is the
     constant ``G`` (48.4 GPa, thesis Table 8.1-1)."""
     jc = _model("ofhc_copper_jc")

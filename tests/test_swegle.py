@@ -1,4 +1,4 @@
-"""Swegle tension-instability test (thesis §5.1.2, SPEC §8).
+"""Swegle tension-instability test (thesis §5.1.2, theory §8).
 
 2-D fluid block with a linear polynomial EOS, uniform initial relative volume
 (1.05 and 1.01 tension, 0.999 compression) held by fixed boundary rows, no

@@ -66,7 +66,7 @@ def test_patch_linear_field_exact_float32(dim):
 
 
 def test_correction_numbers_1d():
-    """SPEC §2: Σ V0_j g_ij (X_j - X_i) is 1.02 in a 1-D interior with
+    """theory §2: Σ V0_j g_ij (X_j - X_i) is 1.02 in a 1-D interior with
     h = 1.3 Δx and about 0.5 at a free surface (cubic spline)."""
     sim = _block(1)
     g = sim.geom

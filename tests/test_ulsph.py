@@ -1,4 +1,4 @@
-"""Updated-Lagrangian SPH (jaxsph/solvers/ulsph.py; SPEC §7, thesis §3.2, §5)."""
+"""Updated-Lagrangian SPH (jaxsph/solvers/ulsph.py; theory §7, thesis §3.2, §5)."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -1,4 +1,4 @@
-"""Inter-particle bond damage (SPEC §5) and fragments.
+"""Inter-particle bond damage (theory §5) and fragments.
 
 - :mod:`.base` — the interface the step uses (:class:`AbstractDamage`),
   :class:`NoDamage`;

@@ -1,5 +1,5 @@
 """The normalising area ``A_ij`` of the Cochran–Banner opening ``D_CB = dV/A``
-(``damage.area``; SPEC §5).
+(``damage.area``; theory §5).
 
 - :class:`NormalisedArea` (default): dimension-consistent, see
   :func:`normalised_area`;

@@ -5,7 +5,7 @@ chosen once when the simulation is built (``jaxsph.registry``); the step
 never asks which model it is.  It supplies
 
 - the **bond weights** of every TL-SPH sum (force, ``F``, ``Ḟ``, the
-  correction matrix) and the corrected gradients (SPEC §2, §5);
+  correction matrix) and the corrected gradients (theory §2, §5);
 - the **force weight** (the weight of a bond in the momentum sum);
 - the **update** of the per-bond history (``D``, ``flag``, ``S``, ``l_touch``)
   from the previous step's fields (thesis Table 7.4-1);
@@ -41,7 +41,7 @@ def particle_damage(D, mask):
 def lost_particles(broken_bonds, mask):
     """``[N]`` bool: particles that have lost every bond (``broken_bonds [N, K]``
     from :func:`broken`).  They keep their last ``F`` and carry no strength
-    or tension (SPEC §2)."""
+    or tension (theory §2)."""
     return ~jnp.any(mask & ~broken_bonds, axis=1)
 
 

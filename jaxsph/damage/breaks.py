@@ -1,4 +1,4 @@
-"""Bond-break criteria (``damage.break``; thesis §8.4.1.2, §8.4.2.3; SPEC §5).
+"""Bond-break criteria (``damage.break``; thesis §8.4.1.2, §8.4.2.3; theory §5).
 
 Applied per particle after growth, before the copies of a bond are made
 equal (max over the pair):

@@ -1,4 +1,4 @@
-"""Fragments: connected components of particles over intact bonds (SPEC §5).
+"""Fragments: connected components of particles over intact bonds (theory §5).
 
 Run on the host after (or between) jitted chunks: the bond graph is small
 (``N × K``) and scipy's connected components is exact and fast.  Bonds to

@@ -1,4 +1,4 @@
-"""Damage growth laws for flagged bonds (``damage.model``; SPEC §5 *Growth
+"""Damage growth laws for flagged bonds (``damage.model``; theory §5 *Growth
 models*).  Each law is a final class with its own constants as array leaves,
 ``grow(g, D, S, b, width) -> (D, S)``, where ``g [N, K]`` is the growth gate
 (0..1), ``D, S [N, K]`` the damage and accumulated opening, ``b`` the

@@ -1,4 +1,4 @@
-"""Bond traction and the initiation gate (SPEC §5 *Initiation*).
+"""Bond traction and the initiation gate (theory §5 *Initiation*).
 
 For bond i–j with current unit vector ``n = (x_j - x_i)/|x_j - x_i|`` the end
 tractions are ``T_i`` (from ``σ_i``, along ``n``) and ``T_j`` (from ``σ_j``,

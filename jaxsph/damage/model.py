@@ -1,4 +1,4 @@
-"""Inter-particle bond damage (SPEC §5, thesis §7–8): :class:`BondDamage`.
+"""Inter-particle bond damage (theory §5, thesis §7–8): :class:`BondDamage`.
 
 State per bond copy: ``D [N, K]`` damage in [0, 1], ``flag [N, K]``
 initiation flag (history, never reset), ``S [N, K]`` accumulated void-opening
@@ -76,12 +76,12 @@ class BondDamage(AbstractDamage):
     def smooth_width(self):
         return self.width
 
-    # ---- weights of the sums (SPEC §2, §5) --------------------------------
+    # ---- weights of the sums (theory §2, §5) --------------------------------
     def bond_weights(self, state, geom, static) -> BondWeights:
         dtype = state.u.dtype
         br = broken(state.D, geom.mask)
         # a particle that has lost every bond keeps its last F and carries no
-        # strength or tension (SPEC §2) — also in the differentiable mode: with
+        # strength or tension (theory §2) — also in the differentiable mode: with
         # the weight floor alone such a particle keeps an F measured against
         # neighbours that have flown away (measured: a CFL stop at 7.6 µs at
         # width 1e-5)
@@ -106,7 +106,7 @@ class BondDamage(AbstractDamage):
     def force_weight(self, bw, D):
         return self.softening.force_weight(bw.wb, D)
 
-    # ---- history update (SPEC §5) ----------------------------------------
+    # ---- history update (theory §5) ----------------------------------------
     def _above(self, T, sig, dtype):
         if self.width is not None:  # relative width: the flag rises over ±width·Σ around T = Σ
             return jax.nn.sigmoid((T - sig) / (self.width * sig))

@@ -1,4 +1,4 @@
-"""Programmed burn of a high explosive (thesis §4.7.1, SPEC §4 *Explosives*).
+"""Programmed burn of a high explosive (thesis §4.7.1, theory §4 *Explosives*).
 
 Lighting time of particle ``i``: ``t_L,i = min_k (t_det,k + l_ik / D)``, the
 earliest arrival over the detonation sources ``k`` (points and planes), with
@@ -76,7 +76,7 @@ class Detonation(eqx.Module):
 def lighting_times(X, D, det: Detonation):
     """``t_L [N]`` (µs) of particles at ``X [N, d]`` (cm) with detonation
     velocity ``D`` (``[N]`` or scalar, cm/µs): the earliest arrival over the
-    sources, straight-line distance (SPEC §4)."""
+    sources, straight-line distance (theory §4)."""
     big = jnp.asarray(jnp.inf, X.dtype)
     t = jnp.full(X.shape[:1], big)
     if det.points.shape[0]:

@@ -70,7 +70,7 @@ def model_keys(eos: str, strength: str) -> tuple[str, ...]:
 
 # keys a model does not use default to these, or to 0 (copper and PMMA use none of the EOS ones)
 _DEFAULTS = {"gas_gamma": 1.4, "T0": 300.0, "cp": 0.0, "taylor_quinney": 0.9,
-             "jc_T_room": 300.0, "jc_rate0": 1.0, "sg_f": -0.001}  # SPEC §4: T_r 300 K, ε̇_0 1/s; DYNA3D f
+             "jc_T_room": 300.0, "jc_rate0": 1.0, "sg_f": -0.001}  # theory §4: T_r 300 K, ε̇_0 1/s; DYNA3D f
 
 
 

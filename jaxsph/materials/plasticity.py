@@ -1,7 +1,7 @@
 """The radial return (von Mises plasticity) for any strength model.
 
 A strength model gives the shear modulus ``G`` and the flow stress ``σ_y``;
-plasticity is von Mises with radial return (thesis §4.1, SPEC §4).  The return
+plasticity is von Mises with radial return (thesis §4.1, theory §4).  The return
 solves ``σ_trial - 3 G Δε_p - σ_y(ε_p + Δε_p, Δε_p/Δt) = 0`` with a fixed
 number of Newton steps (exact in one step for linear hardening), so it is
 jittable and differentiable (after the first step the iterate is kept inside a

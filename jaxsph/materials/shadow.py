@@ -1,5 +1,5 @@
 """Lighting times around inert obstacles (programmed burn with shadowing;
-DYNA's shadowing option; SPEC §4 *Explosives*).
+DYNA's shadowing option; theory §4 *Explosives*).
 
 Without obstacles a detonation reaches particle ``i`` at ``t_k + l_ik / D``,
 ``l_ik`` the straight line from source ``k`` (:func:`jaxsph.materials.

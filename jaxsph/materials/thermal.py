@@ -1,5 +1,5 @@
 """Temperature as particle state: plastic work, shock heating, isentropic
-compression (SPEC §4 "Adiabatic temperature").
+compression (theory §4 "Adiabatic temperature").
 
 A material with a :class:`Thermal` block carries ``State.history["temperature"]``
 (K).  Each step, after the radial return and the energy equation,
@@ -10,7 +10,7 @@ per particle, with (all per unit **reference** volume, Mbar)
 
 - ``w_p = J σ_eq Δε_p`` the plastic work of the step (σ_eq the returned von
   Mises stress), of which the Taylor–Quinney fraction ``χ`` becomes heat
-  (SPEC §4: ``Ṫ = χ σ_eq ε̇_p / (ρ C_p)``);
+  (theory §4: ``Ṫ = χ σ_eq ε̇_p / (ρ C_p)``);
 - ``w_q = -q ΔJ ≥ 0`` the work of the bulk viscosity: the entropy a shock
   makes (the part of the EOS energy that is not recovered on release);
 - ``-T Γ ΔJ / J`` the reversible, isentropic temperature change of

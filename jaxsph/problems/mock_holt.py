@@ -1,4 +1,4 @@
-"""Mock–Holt fragmenting cylinder, experiment 1 (thesis §6.2, SPEC §8):
+"""Mock–Holt fragmenting cylinder, experiment 1 (thesis §6.2, theory §8):
 issue #13 part 2.
 
 ``--dim 2``: the plane-strain cross-section through the middle of the

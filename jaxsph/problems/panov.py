@@ -1,4 +1,4 @@
-"""Panov (2006) copper plate impact (thesis §8.1, SPEC §8).
+"""Panov (2006) copper plate impact (thesis §8.1, theory §8).
 
 OFHC copper flyer (5 mm, 304 m/s) onto an OFHC copper target (10 mm) backed
 by a PMMA window (12 mm) holding a Manganin gauge at the target's rear face.

@@ -1,4 +1,4 @@
-"""TNT cube detonated at its centre (thesis §6.1, SPEC §8): the programmed
+"""TNT cube detonated at its centre (thesis §6.1, theory §8): the programmed
 burn's verification.
 
 A 22 cm TNT cube of 1 cm particles lit at its centre.  By symmetry one

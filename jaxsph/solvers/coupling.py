@@ -1,5 +1,5 @@
 """Coupling of updated-Lagrangian SPH (detonation products) to TL-SPH bodies
-(a fracturing case): issue #13 part 2, SPEC §6–§7 (the mixed
+(a fracturing case): issue #13 part 2, theory §6–§7 (the mixed
 Eulerian/Lagrangian idea of the thesis §3.6, §6.2).
 
 **The interface force.**  Every TL particle ``j`` within ``κ h_i`` of a UL

@@ -1,4 +1,4 @@
-"""Total Lagrangian SPH kinematics and internal forces (SPEC §2, thesis §3.4).
+"""Total Lagrangian SPH kinematics and internal forces (theory §2, thesis §3.4).
 
 All sums run over the reference bond list ``nbr[N, K]``; a bond's weight
 ``wb[N, K]`` is ``1 - D`` (1 for an intact bond, 0 for padding or a broken
@@ -169,7 +169,7 @@ def partner_values(a, geom):
 
 
 def hourglass_force(F, x_ext, x, geom, wb, modulus_i, modulus_e, alpha):
-    """Ganzenmüller (2015) hourglass control, as in LAMMPS' TLSPH (SPEC §2).
+    """Ganzenmüller (2015) hourglass control, as in LAMMPS' TLSPH (theory §2).
 
     For each bond the error of the linear prediction ``ε_i = F_i X_ij - x_ij``
     is projected on the bond, ``δ_i = ε_i·x̂_ij`` (and ``δ_j`` from ``j``'s

@@ -1,5 +1,5 @@
 """Updated-Lagrangian ("Eulerian") SPH for fluids and detonation products
-(SPEC §7, thesis §3.2 and §5).
+(theory §7, thesis §3.2 and §5).
 
 Standard SPH in the current configuration (Monaghan 1992, ARA&A 30, 543;
 Monaghan 2005, Rep. Prog. Phys. 68, 1703), neighbours from the fixed-capacity
@@ -191,7 +191,7 @@ class AbstractPairForm(eqx.Module):
 
 
 class MonaghanForm(AbstractPairForm):
-    """SPEC §7 / Monaghan (1992): ``P_ij = p_i/ρ_i² + p_j/ρ_j²``,
+    """theory §7 / Monaghan (1992): ``P_ij = p_i/ρ_i² + p_j/ρ_j²``,
     ``w_ij = m_j``.  A uniform pressure across a density jump is not in
     equilibrium (``Σ_j m_j G_ij ≠ 0`` there): the Sod contact shows a
     pressure step (``tests/test_ulsph.py``)."""

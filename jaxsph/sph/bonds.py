@@ -1,6 +1,6 @@
 """Reference-configuration bonds (TL-SPH neighbour lists) and symmetry ghosts.
 
-Bonds are found once, at set-up, in the reference configuration (SPEC §2):
+Bonds are found once, at set-up, in the reference configuration (theory §2):
 ``j`` is a bond partner of ``i`` when ``|X_j - X_i| < κ h_ij``
 (``h_ij = (h_i + h_j)/2``), ``j ≠ i`` and both belong to the same body.  They
 are stored as static padded arrays ``nbr[N, K]`` with ``mask[N, K]``.

@@ -1,4 +1,4 @@
-"""Symmetry planes as mirror ghost particles (SPEC §6).
+"""Symmetry planes as mirror ghost particles (theory §6).
 
 Ghost ``g`` is the reflection of real particle ``src[g]`` through one or more
 planes: ``X_g = sign * X_src + offset``, and its displacement, velocity and

@@ -1,4 +1,4 @@
-"""Run checks inside the jitted step (SPEC §3): the CFL condition and
+"""Run checks inside the jitted step (theory §3): the CFL condition and
 finiteness.  The *first* violation (step, particle, field) is kept in
 :class:`Errors`, which the driver reads between chunks."""
 

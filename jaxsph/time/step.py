@@ -1,15 +1,15 @@
-"""The pure time step (SPEC §3, thesis Table 7.4-1).
+"""The pure time step (theory §3, thesis Table 7.4-1).
 
 One step, ``n -> n+1`` (central difference / leapfrog; velocities at half
 steps, positions at whole steps), as named sub-steps::
 
-    bw   = params.damage.bond_weights(...)   # bond weights, correction      SPEC §2, §5
-    f    = forces(...)                       # TL-SPH, contact, walls, HG    SPEC §2, §6
-    lf   = leapfrog(...)                     # v^{n+1/2}, u^{n+1}, BC work   SPEC §3
-    kin  = kinematics(...)                   # F^{n+1}, Ḟ, d, w              SPEC §2
-    dmg  = params.damage.update(...)         # from σⁿ, d^{n-1/2}            SPEC §5
-    con  = constitutive(...)                 # Jaumann, return, q, E, EOS    SPEC §3, §4
-    err  = check(...)                        # CFL, finiteness               SPEC §3
+    bw   = params.damage.bond_weights(...)   # bond weights, correction      theory §2, §5
+    f    = forces(...)                       # TL-SPH, contact, walls, HG    theory §2, §6
+    lf   = leapfrog(...)                     # v^{n+1/2}, u^{n+1}, BC work   theory §3
+    kin  = kinematics(...)                   # F^{n+1}, Ḟ, d, w              theory §2
+    dmg  = params.damage.update(...)         # from σⁿ, d^{n-1/2}            theory §5
+    con  = constitutive(...)                 # Jaumann, return, q, E, EOS    theory §3, §4
+    err  = check(...)                        # CFL, finiteness               theory §3
 
 Damage is updated from the *previous* step's fields (``σⁿ`` without ``q``,
 ``d^{n-1/2}``), before the constitutive update, where the thesis puts it.
@@ -93,7 +93,7 @@ def step(carry: Carry, params, geom, static, f_ext=None):
     return Carry(state=new, clist=clist, errors=errors, step=carry.step + 1), (f.pe, ke)
 
 
-# ---- forces at n (SPEC §2 momentum, §6 contact) ---------------------------
+# ---- forces at n (theory §2 momentum, §6 contact) ---------------------------
 
 class Forces(NamedTuple):
     total: jax.Array  # [N, d]
@@ -156,7 +156,7 @@ def contact_weights(clist, br, D, geom, params):
 
 
 def _contact_forces(st, xe, clist, active, params, geom, dim):
-    """Particle contact (SPEC §6) where some listed pair is active or some
+    """Particle contact (theory §6) where some listed pair is active or some
     bond is damaged; exactly zero force and potential otherwise (every
     listed pair held by an intact bond, as in one undamaged body), without
     the pair loop.  Returns ``(f_spring, f_damp, pe, e [N, C])`` (``e``:
@@ -204,7 +204,7 @@ def relative_F(F, geom):
     return jnp.einsum("nab,nbc->nac", F, inv(geom.F0))
 
 
-# ---- leapfrog (SPEC §3) -----------------------------------------------------
+# ---- leapfrog (theory §3) -----------------------------------------------------
 
 class Leapfrog(NamedTuple):
     v: jax.Array  # [N, d] v^{n+1/2}
@@ -231,7 +231,7 @@ def leapfrog(st, f: Forces, params, geom, static):
     return Leapfrog(v_new, st.u + dt * v_new, w_bc, w_diss, w_hg)
 
 
-# ---- kinematics (SPEC §2) ---------------------------------------------------
+# ---- kinematics (theory §2) ---------------------------------------------------
 
 class Kinematics(NamedTuple):
     F: jax.Array  # [N, d, d] F^{n+1}
@@ -261,7 +261,7 @@ def kinematics(st, lf: Leapfrog, bw, J, geom):
     return Kinematics(F_new, dr, wr, J_new, 0.5 * (J + J_new))
 
 
-# ---- constitutive update (SPEC §3, §4) --------------------------------------
+# ---- constitutive update (theory §3, §4) --------------------------------------
 
 class Constitutive(NamedTuple):
     s: jax.Array
@@ -277,7 +277,7 @@ def constitutive(st, kin: Kinematics, f: Forces, lost, params, geom, static):
     """Jaumann rate and radial return of the deviatoric stress, bulk
     viscosity ``q^{n+1/2}``, the time-centred energy equation (closed form:
     every EOS is linear in E), the EOS; particles that have lost every bond
-    carry no strength and no tension (SPEC §2)."""
+    carry no strength and no tension (theory §2)."""
     dt, dim, n = params.dt, static.dim, static.n
     s, wr, dr = st.s, kin.w, kin.d
     s_rot = s + dt * (jnp.einsum("nab,nbc->nac", wr, s) - jnp.einsum("nab,nbc->nac", s, wr))
@@ -312,7 +312,7 @@ def constitutive(st, kin: Kinematics, f: Forces, lost, params, geom, static):
     return Constitutive(s_new, ep_new, E_new, p_new, q_new, dt_stable, dict(zip(names, out[4:])))
 
 
-# ---- damage work (SPEC §5) ------------------------------------------------------
+# ---- damage work (theory §5) ------------------------------------------------------
 
 def damage_work(st, kin: Kinematics, f: Forces, con: Constitutive, geom, static, dt):
     """Energy released this step by the change of bond weights (the ledger's

@@ -7,11 +7,11 @@ Every EOS here is *linear in the internal energy*::
 with ``J = V/V0 = rho0/rho`` the relative volume and ``E`` the internal energy
 per unit **reference** volume (Mbar).  That is true of Mie–Grüneisen, the
 linear polynomial, JWL and the ideal gas, and it lets the integrator solve the
-time-centred energy equation in closed form (DYNA3D's approach; SPEC §2
+time-centred energy equation in closed form (DYNA3D's approach; theory §2
 "Energy"): ``E1 = E0 + W_dev - (p0/2 + q) dJ - (A1 + B1 E1) dJ / 2``.
 
 Units: cm, g, µs (stress in Mbar).  Sources: DYNA3D user manual EOS 1, 2 (JWL),
-4 (Grüneisen); thesis §4.7–4.8; SPEC §4.
+4 (Grüneisen); thesis §4.7–4.8; theory §4.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, SPEC §4).
+"""Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, theory §4).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ __all__ = ["MieGruneisen"]
 
 
 class MieGruneisen(AbstractEOS):
-    """Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, SPEC §4).
+    """Mie–Grüneisen EOS, DYNA3D EOS 4 form (thesis §4.8, theory §4).
 
     ``μ = 1/J - 1``.  Compression (μ > 0)::
 

@@ -28,7 +28,7 @@ class JWL(AbstractEOS):
         "E0": ("GPa", "stress", 'reference internal energy per reference volume of "jwl" / "ideal-gas": a body '
                'of this material starts with E = E0, which also sets the reference sound speed, hence Δt'),
         "det_velocity": ("m/s", "velocity", "explosive: detonation velocity D of the programmed burn (0 = not an "
-                         "explosive; SPEC §4 Explosives)"),
+                         "explosive; theory §4 Explosives)"),
         "p_cj": ("GPa", "stress", "explosive: Chapman–Jouguet pressure P_CJ (burn-fraction β = ρ0 D²/P_CJ)"),
     }
 
@@ -38,7 +38,7 @@ class JWL(AbstractEOS):
     R2: jax.Array
     omega: jax.Array
     E0: jax.Array  # initial energy per reference volume (Mbar)
-    # programmed burn (SPEC §4; jaxsph/materials/explosive.py); 0 = not given
+    # programmed burn (theory §4; jaxsph/materials/explosive.py); 0 = not given
     D_cj: jax.Array | float = 0.0  # detonation velocity, cm/µs
     P_cj: jax.Array | float = 0.0  # CJ pressure, Mbar
 

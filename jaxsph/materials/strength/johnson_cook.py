@@ -1,11 +1,11 @@
-"""Johnson–Cook flow stress (thesis §4.2; SPEC §4; Johnson & Cook 1983).
+"""Johnson–Cook flow stress (thesis §4.2; theory §4; Johnson & Cook 1983).
 
     σ_y = (A + B ε_p^n) (1 + C ln ε̇*) (1 - T*^m)
 
 - ``ε̇* = max(ε̇_p / ε̇_0, 1)``: below the reference rate the flow stress is the
   quasi-static one (the clamp of DYNA3D material 15 and LS-DYNA *MAT_015;
   without it ``ln ε̇*`` is -∞ at the start of every radial return, where
-  ``ε̇_p = 0``).  ``ε̇_0`` defaults to 1/s = 1e-6 /µs (SPEC §4).
+  ``ε̇_p = 0``).  ``ε̇_0`` defaults to 1/s = 1e-6 /µs (theory §4).
 - ``T* = (T - T_r)/(T_m - T_r)`` clipped to [0, 1]; at and above the melt
   temperature the material has no strength (``σ_y = 0``).  ``T`` is the
   particle temperature (``State.history["temperature"]``,

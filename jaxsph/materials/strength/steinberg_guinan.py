@@ -1,5 +1,5 @@
 """Steinberg–Guinan (Steinberg, Cochran & Guinan 1980), in the DYNA3D
-material 11 form the thesis uses (§4.3; SPEC §4).  With ``η = ρ/ρ0 = 1/J``:
+material 11 form the thesis uses (§4.3; theory §4).  With ``η = ρ/ρ0 = 1/J``:
 
     G = G0 [1 + (G'_p/G0) p η^{-1/3} + (G'_T/G0)(T - 300 K)] · e
     Y = min(Y0 [1 + β(ε_p + ε_i)]^n, Y_max)
