@@ -15,17 +15,19 @@ params, geometry, static config as equinox modules) for lower-level use:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 
 from . import config as C
 from .precision import require_float64
+from .files import LOCK_NAME, RunLock
 from .output.writer import RunWriter, make_writable_dir
 from .time.driver import Result, run
 from .problems import get as get_problem
 
 __all__ = ["config_for", "set_config", "resolve_config", "build", "simulate", "resume", "estimate", "load_config",
-           "config_toml", "check_out"]
+           "config_toml", "check_out", "owned"]
 
 
 def config_for(problem: str = "panov", **sets) -> dict:
@@ -114,16 +116,45 @@ OUTPUT_FILES = ("config.toml", "result.h5", "gauges.csv", "gauges.png", "energy.
 def check_out(out: str, force: bool = False, *, resume: bool = False):
     """Refuse (one-line :class:`ConfigError`) an ``out`` that cannot hold
     the run: not a directory, not writable, or (without ``force``) not
-    empty.  Creates it; writes nothing else.  Called before any work."""
+    empty.  Creates it; writes nothing else.  Called before any work (the
+    run holds the directory's :class:`~jaxsph.files.RunLock` by then)."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise C.ConfigError(f"output directory {out!r} is a file")
-    if not resume and os.path.isdir(out) and os.listdir(out) and not force:
+    if not resume and os.path.isdir(out) and not force and [n for n in os.listdir(out) if n != LOCK_NAME]:
         raise C.ConfigError(f"output directory {out!r} exists and is not empty "
                             "(use force=True (CLI: --force) to overwrite)")
     try:
         make_writable_dir(out)
     except OSError as e:
         raise C.ConfigError(f"output directory {out!r}: cannot write there ({e.strerror})") from None
+
+
+_HELD: dict = {}  # realpath -> [RunLock, depth]: the run directories this process owns
+
+
+@contextlib.contextmanager
+def owned(out: str, argv=None):
+    """Hold ``out``'s :class:`~jaxsph.files.RunLock` for the block (created
+    if needed; re-entrant within this process: :func:`resume` takes it before
+    it reads the checkpoint, :func:`simulate` inside it keeps it).  Another
+    process's run in ``out`` is refused with one line naming it."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise C.ConfigError(f"output directory {out!r} is a file")
+    key = os.path.realpath(out)
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield _HELD[key][0]
+        finally:
+            _HELD[key][1] -= 1
+        return
+    lock = RunLock(out, command=" ".join(argv) if argv else "the Python API").acquire()
+    _HELD[key] = [lock, 1]
+    try:
+        yield lock
+    finally:
+        del _HELD[key]
+        lock.release()
 
 
 def clear_out(out: str):
@@ -142,6 +173,7 @@ def estimate(cfg: dict):
 
     res = resolve_config(cfg)
     E.check_times(res)
+    E.check_physics(res, _schema(cfg))
     return E.estimate(cfg.get("problem", "panov"), res)
 
 
@@ -181,21 +213,33 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     warn = warn or (lambda line: print(line, file=sys.stderr if line.startswith("warning:") else sys.stdout))
     est = estimate(cfg)
     long_run = check_fits(est)
-    if out is not None:
+    if out is None:
+        return _simulate(cfg, None, est, long_run, warn, sim, progress, False, argv, handle_signals, devices, None)
+    with owned(out, argv):  # before anything is written, and before force clears anything
         check_out(out, force, resume=_resume is not None)
+        return _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_signals, devices, _resume)
+
+
+def _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_signals, devices, _resume):
+    """:func:`simulate` after its checks (``out`` owned by this process)."""
     for line in [f"note: {n}" for n in est.notes] + ([long_run] if long_run else []):
         warn(line)
     sim = sim if sim is not None else build(cfg)
     res = sim.meta["resolved"]
     mod = get_problem(cfg.get("problem", "panov"))
+    if res["run.dtype"] == "float64":
+        require_float64("run.dtype = float64")
+    start = None
+    if out is not None and _resume is not None:  # every file checked before anything on disk changes
+        from .output import checkpoint as ckpt
+
+        sim, carry, done, recs, _ = ckpt.load(out, sim, fingerprint=config_fingerprint(cfg))
+        ckpt.check_outputs(out, sim, done)
+        start = (carry, done, recs)
     if out is not None and force and _resume is None:
         clear_out(out)
     if hasattr(mod, "simulate"):  # updated-Lagrangian problems write their own run directory
-        if res["run.dtype"] == "float64":
-            require_float64("run.dtype = float64")
         return mod.simulate(sim, res, out, config_toml(cfg), argv)[0]
-    if res["run.dtype"] == "float64":
-        require_float64("run.dtype = float64")
     args = (sim, res["run.t_end"], res["run.output_dt"])
     kw = dict(chunk_steps=res["run.chunk_steps"], progress=progress, handle_signals=handle_signals)
     runner = run
@@ -208,21 +252,33 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     from .output import checkpoint as ckpt
     from .output.runlog import RunLog
 
-    start = None
-    if _resume is not None:
-        sim, carry, done, recs, meta = ckpt.load(out, sim)
-        args = (sim,) + args[1:]
-        start = (carry, done, recs)
     n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
-    log = RunLog(os.path.join(out, "run.log"), screen=progress, append=_resume is not None)
+    # a resumed run changes nothing on disk until its first chunk is done (the log and the writer wait for it)
+    log = RunLog(os.path.join(out, "run.log"), screen=progress, append=start is not None, lazy=start is not None)
     log.header(est, resumed=None if start is None else float(start[0].state.t))
+    extra = {}
     # the context manager closes the files on an exception (Ctrl-C, overflow), keeping what was written
     with RunWriter(out, sim, config_toml(cfg), snapshots=res["run.snapshots"], n_out_expected=n_out,
                    argv=argv, resume=None if start is None else {"done": start[1], "t_us": float(start[0].state.t)}) \
             as writer, log:
+        # the fingerprint of config.toml as a resume will read it (its gauge tables included)
+        extra["config_hash"] = _resume["config_hash"] if start is not None else \
+            config_fingerprint(load_config(os.path.join(out, "config.toml")))
         return runner(*args, writer=writer, log=log, start=start,
-                      checkpoint=lambda s, c, d, r: ckpt.save(out, s, c, d, r),
-                   checkpoint_every=res.get("run.checkpoint_every", 0.0), **kw)
+                      checkpoint=lambda s, c, d, r: ckpt.save(out, s, c, d, r, extra=extra),
+                      checkpoint_every=res.get("run.checkpoint_every", 0.0), **kw)
+
+
+def config_fingerprint(cfg: dict) -> str:
+    """SHA-256 of ``cfg``'s resolved values, less :data:`RESUME_KEYS`: a
+    checkpoint records it, and a resume refuses a ``config.toml`` that was
+    changed since (anything but the run's length and chunking)."""
+    import hashlib
+    import json
+
+    flat = {k: v for k, v in resolve_config(cfg).items() if k not in RESUME_KEYS}
+    text = json.dumps({"problem": cfg.get("problem", "panov"), **flat}, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # keys a resumed run may change: how far and how it is chunked, not the physics
@@ -240,24 +296,30 @@ def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, h
 
     if not os.path.isdir(out):
         raise C.ConfigError(f"--resume {out!r}: not a run directory")
-    if not os.path.isfile(os.path.join(out, "config.toml")):
-        raise C.ConfigError(f"--resume {out!r}: no config.toml there (not a run directory)")
-    cfg = load_config(os.path.join(out, "config.toml"))
-    for path, value in sets:
-        if path not in RESUME_KEYS:
-            raise C.ConfigError(f"--resume: {path} cannot change in a resumed run (only {', '.join(RESUME_KEYS)})")
-        cfg = set_config(cfg, path, value)
-    if hasattr(get_problem(cfg.get("problem", "panov")), "simulate"):
-        raise C.ConfigError(f"--resume: problem {cfg.get('problem')!r} (updated-Lagrangian) writes no checkpoint")
-    if float(resolve_config(cfg).get("taylor.reference_update", 0.0) or 0.0) > 0:
-        raise C.ConfigError("--resume: a run with taylor.reference_update > 0 re-bonds as it goes, and its "
-                            "checkpoint does not hold the updated reference; rerun it (or set it to 0)")
-    meta = ckpt.read_meta(out)
-    t_end = resolve_config(cfg)["run.t_end"]
-    if t_end < meta["t_us"] - 1e-9:
-        raise C.ConfigError(f"--resume: run.t_end = {t_end:g} us is before the checkpoint's t = {meta['t_us']:.6g} us")
-    return simulate(cfg, out, progress=progress, argv=argv, warn=warn, handle_signals=handle_signals,
-                    devices=devices, _resume=meta)
+    with owned(out, argv):  # nobody else writes here while the checkpoint and the outputs are read
+        if not os.path.isfile(os.path.join(out, "config.toml")):
+            raise C.ConfigError(f"--resume {out!r}: no config.toml there (not a run directory)")
+        cfg = load_config(os.path.join(out, "config.toml"))
+        for path, value in sets:
+            if path not in RESUME_KEYS:
+                raise C.ConfigError(f"--resume: {path} cannot change in a resumed run (only {', '.join(RESUME_KEYS)})")
+            cfg = set_config(cfg, path, value)
+        if hasattr(get_problem(cfg.get("problem", "panov")), "simulate"):
+            raise C.ConfigError(f"--resume: problem {cfg.get('problem')!r} (updated-Lagrangian) writes no checkpoint")
+        if float(resolve_config(cfg).get("taylor.reference_update", 0.0) or 0.0) > 0:
+            raise C.ConfigError("--resume: a run with taylor.reference_update > 0 re-bonds as it goes, and its "
+                                "checkpoint does not hold the updated reference; rerun it (or set it to 0)")
+        meta = ckpt.read_meta(out)
+        if meta.get("config_hash") != config_fingerprint(cfg):
+            raise C.ConfigError(f"--resume {out!r}: config.toml is not the configuration that wrote "
+                                f"{ckpt.CHECKPOINT} (edited since, or another run's); only "
+                                f"{', '.join(RESUME_KEYS)} may change, with --set")
+        t_end = resolve_config(cfg)["run.t_end"]
+        if t_end < meta["t_us"] - 1e-9:
+            raise C.ConfigError(f"--resume: run.t_end = {t_end:g} us is before the checkpoint's "
+                                f"t = {meta['t_us']:.6g} us")
+        return simulate(cfg, out, progress=progress, argv=argv, warn=warn, handle_signals=handle_signals,
+                        devices=devices, _resume=meta)
 
 
 def load_config(path: str) -> dict:

@@ -327,6 +327,16 @@ def reference_wave_speed(mat) -> float:
     return math.sqrt((K + 4.0 / 3.0 * G) / float(mat.rho0))
 
 
+def _initial_speeds(bodies, n) -> np.ndarray:
+    """``|v| [n]`` (cm/µs) of the bodies' initial velocities (zero where none)."""
+    out = []
+    for b in bodies:
+        v = np.asarray(b.velocity, float) if len(b.velocity) else np.zeros(1)
+        speed = np.linalg.norm(v, axis=-1) if v.ndim else np.abs(v)
+        out.append(np.broadcast_to(speed, (len(b.X),)))
+    return np.concatenate(out) if out else np.zeros(n)
+
+
 def _moduli_and_time_step(bodies, materials, body, ghosts, spacing, cfl, dt, output_dt):
     """Contact moduli per extended particle and the CFL time step (µs), from
     the reference-state longitudinal modulus ``K + 4G/3``."""
@@ -334,8 +344,8 @@ def _moduli_and_time_step(bodies, materials, body, ghosts, spacing, cfl, dt, out
     KG = np.array([_reference_moduli(materials[b.material]) for b in bodies])
     Kl = KG[:, 0] + 4.0 / 3.0 * KG[:, 1]
     c0 = np.sqrt(Kl / rho_b)
-    if dt is None:
-        dt = cfl * float(np.min(spacing / c0[body]))
+    if dt is None:  # the stable step of the fastest signal: sound speed plus the particle's own speed
+        dt = cfl * float(np.min(spacing / (c0[body] + _initial_speeds(bodies, len(body)))))
         if output_dt:
             dt = output_dt / math.ceil(output_dt / dt - 1e-9)
     rho0 = rho_b[body]

@@ -106,6 +106,12 @@ def _plot(args):
     """``jaxsph plot``: one snapshot picture or an animation (:mod:`.output.snapshots`)."""
     from .output.snapshots import animate, plot_snapshot
 
+    import math
+
+    if args.time is not None and not math.isfinite(args.time):
+        from .config import ConfigError
+
+        raise ConfigError(f"--time {args.time}: not a finite number (µs)")
     if args.animate:
         if args.time is not None:
             from .config import ConfigError

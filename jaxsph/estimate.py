@@ -114,7 +114,13 @@ def bond_slots(dim: int, support: float) -> int:
 
 def _panov(res):
     dim, dx, ntr = res["run.dim"], res["sph.spacing"], res["extrusion.n_transverse"]
-    layers = sum(int(round(res[k] / dx)) for k in ("flyer.thickness", "target.thickness", "window.thickness"))
+    per = {k.split(".")[0]: int(round(res[k] / dx)) for k in ("flyer.thickness", "target.thickness",
+                                                                "window.thickness")}
+    for name, k in per.items():
+        if k < 1:
+            raise ConfigError(f"body {name!r} has no particle along x: {name}.thickness = {10 * res[name + '.thickness']:g}"
+                              f" mm is less than half of sph.spacing = {10 * dx:g} mm")
+    layers = sum(per.values())
     n = layers * ntr ** (dim - 1)
     return n, layers, dx, sorted({res["flyer.material"], res["target.material"], res["window.material"]})
 
@@ -198,12 +204,43 @@ def _time_step(problem, res, spacing, mats):
         name = res.get("column.material") or res.get("cube.material")
         D = res.get(f"materials.{name}.det_velocity")
         dt = res["run.cfl"] * res["sph.spacing"] / D if D else None
-    else:
-        dt = res["run.cfl"] * spacing / _wave_speed(res, mats)
+    else:  # the builder's stable step: cfl · spacing / (c_L + |v|), |v| the fastest body's initial speed
+        dt = res["run.cfl"] * spacing / (_wave_speed(res, mats) + body_speed(res))
     odt = res["run.output_dt"]
     if dt and odt and problem not in ("detonation-1d", "tnt-cube"):
-        dt = odt / math.ceil(odt / dt - 1e-9)  # the builder shortens Δt to divide output_dt
+        dt = odt / max(1, math.ceil(odt / dt - 1e-9))  # the builder shortens Δt to divide output_dt
     return dt
+
+
+def body_speed(res) -> float:
+    """The largest initial body speed (cm/µs) of the resolved config: its
+    ``*.velocity`` keys outside ``materials`` (``flyer.velocity``,
+    ``ring.velocity``, ``taylor.velocity``)."""
+    return max([abs(float(v)) for k, v in res.items() if k.endswith(".velocity") and not k.startswith("materials.")
+                and isinstance(v, (int, float))] or [0.0])
+
+
+# the model is Newtonian: speeds of order of the speed of light (c = 2.998e4 cm/µs) are outside it
+LIGHT_SPEED = 2.99792458e4  # cm/µs
+MAX_SPEED = 0.01 * LIGHT_SPEED
+
+
+def check_physics(res, schema):
+    """Refuse (``ConfigError`` with the reason) values the model cannot
+    represent: a speed (any key of dimension velocity: body speeds, sound
+    speeds, detonation velocities) of 1 % of the speed of light or more
+    (the mechanics is Newtonian), and more snapshots than the run has
+    outputs (a snapshot is taken at an output)."""
+    for k, v in res.items():
+        key = schema.get(k)
+        if key is not None and key.dimension == "velocity" and isinstance(v, (int, float)) and abs(v) >= MAX_SPEED:
+            raise ConfigError(f"{k} = {abs(v) * 1e4:.4g} m/s is {abs(v) / LIGHT_SPEED:.2g} of the speed of light: "
+                              f"outside this Newtonian model (at most {MAX_SPEED * 1e4:.3g} m/s)")
+    n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
+    snaps = res.get("run.snapshots")
+    if snaps is not None and snaps > n_out:
+        raise ConfigError(f"run.snapshots = {snaps} is more than the run's {n_out} outputs (a snapshot is taken at "
+                          f"an output): at most {n_out}, or shorten run.output_dt")
 
 
 # Mock–Holt (products coupled to the case): peak RSS of whole runs with damage, 60 µs, float64
@@ -238,12 +275,54 @@ def _mock_holt(res, dim, support, notes):
                     physical_memory(), notes)
 
 
+def approximate_count(problem: str, res: dict, dim: int) -> float | None:
+    """Particles of ``problem`` in closed form: the bodies' volume over
+    ``spacing^d`` (no loop, no array).  The lattice rules of the builders
+    give this to a few per cent; :func:`estimate` refuses a run on it before
+    it counts exactly, so an absurd spacing costs nothing."""
+    dx = res["sph.spacing"]
+    if problem == "ring":
+        return 2 * math.pi * res["ring.radius"] * res["ring.thickness"] / dx**2
+    if problem == "taylor":
+        return 0.25 * math.pi * res["taylor.radius"] ** 2 * res["taylor.length"] / dx**3
+    if problem == "mock-holt":
+        ri, ro = res["mock.inner_radius"], res["mock.outer_radius"]
+        if dim == 2:
+            n = math.pi * ro**2 / dx**2
+        else:
+            n = math.pi * ((ro**2 - ri**2) * res["mock.case_length"] + ri**2 * res["mock.charge_length"]) / dx**3
+        return n / 4 if res.get("mock.sector", "full") == "quarter" else n
+    return None  # the other problems' exact counts are closed-form already
+
+
+def _refused_on_size(problem, res, dim, support, notes):
+    """An :class:`Estimate` from :func:`approximate_count` when that alone
+    is beyond this machine's memory (``None`` otherwise)."""
+    n = approximate_count(problem, res, dim)
+    mem = physical_memory()
+    if n is None or not mem:
+        return None
+    K = bond_slots(dim, support)
+    s = 0.5 if res["run.dtype"] == "float32" else 1.0
+    peak = _BASE_BYTES + (_FLOAT32_PEAK if s < 1 else 1.0) * _PEAK_PER_SLOT_INTACT * 0.9 * n * K
+    if peak <= MEMORY_FRACTION * mem:
+        return None
+    n = int(min(n, 1e18))
+    arrays = s * ((93 + 32 * dim) * n * K + (150 + 80 * dim**2) * n)
+    return Estimate(problem, dim, n, 0, K, n * K, None, None, int(math.ceil(res["run.t_end"] / res["run.output_dt"]
+                    - 1e-9)), arrays, peak, None, mem, notes + ["particles counted in closed form (volume / "
+                                                                "spacing^d): far beyond this machine's memory"])
+
+
 def estimate(problem: str, res: dict) -> Estimate:
     """The :class:`Estimate` of the resolved config ``res`` of ``problem``."""
     from .sph.kernels import make_kernel
 
     dim = res.get("run.dim", {"taylor": 3, "ring": 2, "tnt-cube": 3, "detonation-1d": 1}.get(problem, 1))
     support = make_kernel(res["sph.kernel"], dim).kappa * res["sph.h_factor"]
+    big = _refused_on_size(problem, res, dim, support, _time_notes(res))
+    if big is not None:
+        return big
     if problem == "mock-holt":
         est = _mock_holt(res, dim, support, _time_notes(res))
         if est is not None:
@@ -254,6 +333,9 @@ def estimate(problem: str, res: dict) -> Estimate:
         return Estimate(problem, dim, 0, 0, 0, 0, None, None, 0, 0.0, 0.0, None, physical_memory(),
                         notes + [f"no size rule for problem {problem!r}: memory not checked"])
     n, ng, spacing, mats = sizes
+    if n <= 0:
+        raise ConfigError(f"sph.spacing = {10 * res['sph.spacing']:g} mm leaves no particles: it is larger than "
+                          "the bodies (see `jaxsph show " + problem + "` for their sizes)")
     K = bond_slots(dim, support)
     s = 0.5 if res["run.dtype"] == "float32" else 1.0
     arrays = s * ((93 + 32 * dim) * n * K + (150 + 80 * dim**2) * n + 64 * ng)

@@ -29,8 +29,9 @@ import equinox as eqx
 import numpy as np
 
 from ..config import ConfigError
+from ..files import atomic_write
 
-__all__ = ["CHECKPOINT", "save", "load", "read_meta"]
+__all__ = ["CHECKPOINT", "save", "load", "read_meta", "check_outputs"]
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -47,33 +48,56 @@ def save(out_dir, sim, carry, done: int, recs, extra=None):
             "contact_capacity": int(sim.static.contact_capacity), "cell_capacity": int(sim.static.cell_capacity),
             "n_particles": int(sim.static.n), "jaxsph_version": __version__, **(extra or {})}
     path = os.path.join(out_dir, CHECKPOINT)
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
+    with atomic_write(path, "wb") as f:  # a kill during the write leaves the previous checkpoint
         np.savez(f, carry=np.frombuffer(buf.getvalue(), np.uint8), time=cat[0], gauges=cat[1], energy=cat[2],
                  momentum=cat[3], meta=np.array(json.dumps(meta)))
-    os.replace(tmp, path)
     return path
 
 
+def _damaged(path, e) -> ConfigError:
+    what = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+    return ConfigError(f"{path}: not a readable checkpoint, damaged or truncated ({what}); "
+                       "rerun the case (--force), or resume from an intact copy")
+
+
 def read_meta(out_dir) -> dict:
-    """The ``meta`` record of ``out_dir``'s checkpoint (``ConfigError`` if none)."""
+    """The ``meta`` record of ``out_dir``'s checkpoint (``ConfigError`` if
+    none, or if the file is damaged: every member is read, so a truncated or
+    CRC-damaged file is refused here, before anything is changed)."""
     path = os.path.join(out_dir, CHECKPOINT)
     if not os.path.exists(path):
         raise ConfigError(f"{out_dir}: no {CHECKPOINT} to resume from (set run.checkpoint_every, or interrupt "
                           "a run with Ctrl-C / SIGTERM, to get one)")
     try:
-        with np.load(path) as z:
-            return json.loads(str(z["meta"]))
-    except (OSError, ValueError, KeyError) as e:
-        raise ConfigError(f"{path}: not a readable checkpoint ({e})") from None
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in _MEMBERS if k not in z.files]
+            if missing:
+                raise KeyError(f"no {', '.join(missing)}")
+            for k in _MEMBERS:  # reads and CRC-checks every member
+                z[k]
+            meta = json.loads(str(z["meta"]))
+    except Exception as e:  # noqa: BLE001 - any failure to read the file is the file's fault: one clear line
+        raise _damaged(path, e) from None
+    if not isinstance(meta, dict) or not {"done", "t_us", "dt_us", "n_particles"} <= set(meta):
+        raise _damaged(path, ValueError("its meta record lacks done / t_us / dt_us / n_particles"))
+    return meta
 
 
-def load(out_dir, sim):
+_MEMBERS = ("carry", "time", "gauges", "energy", "momentum", "meta")
+
+
+def load(out_dir, sim, fingerprint: str | None = None):
     """``(sim, carry, done, recs, meta)``: ``sim`` with the checkpoint's
-    capacities and its carry; ``recs`` the saved records as one chunk."""
+    capacities and its carry; ``recs`` the saved records as one chunk.
+    ``fingerprint`` (:func:`jaxsph.api.config_fingerprint`) must equal the
+    one the checkpoint recorded."""
     from ..time.step import initial_contact_list
 
     meta = read_meta(out_dir)
+    path = os.path.join(out_dir, CHECKPOINT)
+    if fingerprint is not None and meta.get("config_hash") != fingerprint:
+        raise ConfigError(f"{path}: written by another configuration than {out_dir}/config.toml "
+                          "(only run.t_end, run.chunk_steps, run.checkpoint_every may change in a resume)")
     if meta["n_particles"] != sim.static.n or abs(meta["dt_us"] - sim.dt) > 1e-12 * sim.dt:
         raise ConfigError(f"{out_dir}: the checkpoint ({meta['n_particles']} particles, dt {meta['dt_us']:.6g} us) "
                           f"does not match its config.toml ({sim.static.n} particles, dt {sim.dt:.6g} us)")
@@ -81,8 +105,51 @@ def load(out_dir, sim):
                                  cell_capacity=meta["cell_capacity"])
     like = type(sim.carry)(state=sim.carry.state, clist=initial_contact_list(sim.carry.state, sim.geom, static),
                            errors=sim.carry.errors, step=sim.carry.step)
-    with np.load(os.path.join(out_dir, CHECKPOINT)) as z:
-        carry = eqx.tree_deserialise_leaves(io.BytesIO(z["carry"].tobytes()), like)
-        recs = [tuple(np.asarray(z[k]) for k in ("time", "gauges", "energy", "momentum"))]
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            carry = eqx.tree_deserialise_leaves(io.BytesIO(z["carry"].tobytes()), like)
+            recs = [tuple(np.asarray(z[k]) for k in ("time", "gauges", "energy", "momentum"))]
+    except Exception as e:  # noqa: BLE001 - a carry that does not fit the state is a damaged file
+        raise _damaged(path, e) from None
+    n_rec = len(recs[0][0])
+    if n_rec != meta["done"] or any(len(r) != n_rec for r in recs[0]):
+        raise _damaged(path, ValueError(f"{n_rec} records for {meta['done']} outputs done"))
     sim = dataclasses.replace(sim, static=static, carry=carry)
-    return sim, carry, meta["done"], (recs if len(recs[0][0]) else []), meta
+    return sim, carry, meta["done"], (recs if n_rec else []), meta
+
+
+def check_outputs(out_dir, sim, done: int):
+    """Refuse (``ConfigError`` naming the file) a resume whose run directory
+    cannot be continued: ``result.h5`` unreadable or holding fewer than
+    ``done`` records, ``gauges.csv`` / ``energy.csv`` missing or shorter.
+    Reads only; called before anything is changed."""
+    import h5py
+
+    path = os.path.join(out_dir, "result.h5")
+    hint = "the checkpoint is intact, but these outputs cannot be continued: rerun the case (--force)"
+    try:
+        with h5py.File(path, "r") as h:
+            need = ["time", "energy", "momentum", "snapshots"] + [f"gauges/{g.name}" for g in sim.gauges]
+            missing = [k for k in need if k not in h]
+            if missing:
+                raise ConfigError(f"{path}: no {', '.join(missing)}; {hint}")
+            short = [k for k in need[:3] + need[4:] if h[k].shape[0] < done]
+            if short:
+                raise ConfigError(f"{path}: {short[0]} holds {h[short[0]].shape[0]} records, the checkpoint "
+                                  f"{done}; {hint}")
+            for k in h["snapshots"]:
+                float(h["snapshots"][k].attrs["time_us"])
+    except ConfigError:
+        raise
+    except Exception as e:  # noqa: BLE001 - h5py's errors on a damaged file: one clear line
+        raise ConfigError(f"{path}: not a readable result file, damaged or truncated ({type(e).__name__}: {e}); "
+                          f"{hint}") from None
+    for name in ("gauges.csv", "energy.csv"):
+        p = os.path.join(out_dir, name)
+        try:
+            with open(p) as f:
+                n = sum(1 for _ in f)
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{p}: cannot be read ({e}); {hint}") from None
+        if n < 1 + done:
+            raise ConfigError(f"{p}: {n - 1} records, the checkpoint {done}; {hint}")

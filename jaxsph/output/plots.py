@@ -25,6 +25,7 @@ import numpy as np
 
 from .gauges import gauge_units
 from .summary import damage_model_name, has_damage
+from ..files import save_figure
 
 __all__ = ["plot_run", "plot_gauges", "plot_damage", "plot_fragments", "plot_profile", "gauge_label", "free_time",
            "particle_damage_np", "preload"]
@@ -71,7 +72,7 @@ def _save(fig, path, plt):
     first draw only re-runs a layout that is already done)."""
     fig.tight_layout()
     fig.set_layout_engine(None)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

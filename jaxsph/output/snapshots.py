@@ -16,12 +16,14 @@ Fields: every per-particle dataset of a snapshot group (``damage``,
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import h5py
 import numpy as np
 
 from ..config import ConfigError
+from ..files import lock_holder, save_figure
 
 __all__ = ["load_snapshot", "snapshot_fields", "plot_snapshot", "animate"]
 
@@ -37,11 +39,42 @@ def _open(run_dir):
     path = os.path.join(run_dir, "result.h5")
     if not os.path.exists(path):
         raise ConfigError(f"{run_dir!r} holds no result.h5 (a run directory of `jaxsph run`?)")
-    h = h5py.File(path, "r")
-    if "snapshots" not in h or not len(h["snapshots"]):
+    holder = lock_holder(run_dir)
+    if holder is not None:
+        raise ConfigError(f"{run_dir!r} is being written by process {holder.get('pid', '?')} "
+                          f"({holder.get('command') or 'a jaxsph run'}); plot it once that run has ended")
+    try:
+        h = h5py.File(path, "r")
+    except Exception as e:  # noqa: BLE001 - h5py's errors on a file that is not HDF5 or is truncated
+        raise _damaged(path, e) from None
+    try:
+        ok = "snapshots" in h and len(h["snapshots"]) and "reference" in h
+    except Exception as e:  # noqa: BLE001
+        h.close()
+        raise _damaged(path, e) from None
+    if not ok:
         h.close()
         raise ConfigError(f"{path}: no snapshots (run.snapshots = 0?)")
     return h
+
+
+def _damaged(path, e) -> ConfigError:
+    return ConfigError(f"{path}: not a readable result file, damaged or truncated ({type(e).__name__}: {e})")
+
+
+@contextlib.contextmanager
+def _reading(run_dir):
+    """``result.h5`` of ``run_dir`` open for reading; a damaged file (a
+    missing dataset, a truncated chunk) is one :class:`ConfigError` naming it."""
+    h = _open(run_dir)
+    try:
+        yield h
+    except ConfigError:
+        raise
+    except (KeyError, OSError, ValueError, IndexError, TypeError, RuntimeError) as e:
+        raise _damaged(os.path.join(run_dir, "result.h5"), e) from None
+    finally:
+        h.close()
 
 
 def snapshot_fields(h) -> list[str]:
@@ -129,7 +162,7 @@ def plot_snapshot(run_dir, field: str = "damage", time: float | None = None, out
     from .plots import _pyplot
 
     plt = _pyplot()
-    with _open(run_dir) as h:
+    with _reading(run_dir) as h:
         keys, times = _keys_and_times(h)
         k = len(keys) - 1 if time is None else int(np.argmin(np.abs(times - time)))
         _, x, vals, _ = load_snapshot(h, keys[k], field)
@@ -140,7 +173,7 @@ def plot_snapshot(run_dir, field: str = "damage", time: float | None = None, out
             fig.colorbar(art, ax=ax, label=_label(field, unit), shrink=0.8)
         fig.tight_layout()
         out = out or os.path.join(run_dir, f"snapshot_{field}_{keys[k]}.png")
-        fig.savefig(out, dpi=120)
+        save_figure(fig, out, dpi=120)
         plt.close(fig)
     return out
 
@@ -155,7 +188,7 @@ def animate(run_dir, field: str = "damage", out: str | None = None, fps: int = 4
 
     plt = _pyplot()
     out = out or os.path.join(run_dir, f"snapshots_{field}.gif")
-    with _open(run_dir) as h:
+    with _reading(run_dir) as h:
         keys, _ = _keys_and_times(h)
         allv = np.concatenate([load_snapshot(h, k, field)[2] for k in keys])
         lims = _limits(field, allv)

@@ -23,6 +23,7 @@ import numpy as np
 
 from .. import __version__
 from .gauges import gauge_units
+from ..files import atomic_write
 
 
 def has_damage(sim) -> bool:
@@ -143,5 +144,6 @@ def summary(res, error=None, extra=None, argv=None) -> dict:
 
 def write_summary(out_dir, res, error=None, extra=None, argv=None):
     """Write :func:`summary` to ``out_dir/summary.json``."""
-    with open(os.path.join(out_dir, "summary.json"), "w") as f:
-        json.dump(summary(res, error, extra, argv), f, indent=2)
+    data = summary(res, error, extra, argv)
+    with atomic_write(os.path.join(out_dir, "summary.json")) as f:
+        json.dump(data, f, indent=2)

@@ -51,6 +51,7 @@ def make_writable_dir(out: str) -> None:
 __all__ = ["RunWriter", "ENERGY_COLUMNS"]
 
 from ..time.scan import ENERGY_COLUMNS, total_energy  # noqa: E402
+from ..files import atomic_write
 # energy unit (result.h5 and energy.csv): Mbar·cm³ (per cm² in 1-D, per cm in
 # 2-D); 1 Mbar·cm³ = 1e5 J, so 1 Mbar·cm³/cm² = 1 GJ/m² and 1 Mbar·cm³/cm = 10 MJ/m
 _ENERGY_UNIT = {1: "Mbar*cm^3/cm^2", 2: "Mbar*cm^3/cm", 3: "Mbar*cm^3"}
@@ -124,9 +125,8 @@ class RunWriter:
         self.sim = sim
         self.argv = argv
         self.closed = False
-        if config_toml is not None:
-            with open(os.path.join(out_dir, "config.toml"), "w") as f:
-                f.write(config_toml + gauge_tables_toml(sim.meta.get("gauge_specs", {}), config_toml))
+        self._config = None if config_toml is None else \
+            config_toml + gauge_tables_toml(sim.meta.get("gauge_specs", {}), config_toml)
         self.scales = [gauge_units(gg.field) for gg in sim.gauges]
         self.snap_every = max(1, (n_out_expected or 1) // max(snapshots, 1)) if snapshots else None
         self.e0 = float(sim.meta.get("initial_energy", 0.0))
@@ -134,9 +134,13 @@ class RunWriter:
         self.n_written = 0
         self.n_snap = 0  # snapshot groups written (scheduled ones and the final states)
         self.n_sched = 0  # scheduled snapshots taken
-        if resume is not None:
-            self._reopen(resume["done"], resume["t_us"])
+        self.h5 = None
+        self._pending = None
+        if resume is not None:  # nothing on disk changes until the resumed run's first chunk
+            self._pending = (resume["done"], resume["t_us"])
+            self.n_written = resume["done"]
             return
+        self._write_config()
         self.h5 = h5py.File(os.path.join(out_dir, "result.h5"), "w")
         self._create_h5()
         self.gcsv = open(os.path.join(out_dir, "gauges.csv"), "w")
@@ -146,6 +150,19 @@ class RunWriter:
         self.ecsv.write("time_us," + ",".join(f"{c}_{eu}" for c in ENERGY_COLUMNS + ("total", "balance_error"))
                         + ",balance_error_rel_1\n")
         self.h5.flush()
+
+    def _write_config(self):
+        if self._config is not None:
+            with atomic_write(os.path.join(self.dir, "config.toml")) as f:
+                f.write(self._config)
+
+    def _open(self):
+        """A resumed run's files, opened and cut back to the checkpoint (at its first chunk)."""
+        if self._pending is not None:
+            done, t_us = self._pending
+            self._pending = None
+            self._write_config()
+            self._reopen(done, t_us)
 
     def _reopen(self, done, t_us):
         """Continue a run directory from a checkpoint after ``done`` outputs at
@@ -232,6 +249,8 @@ class RunWriter:
             return
         self.closed = True
         self._warm.join()
+        if self.h5 is None:  # a resume that never ran a chunk: its files were not touched
+            return
         try:
             self.h5.attrs["error"] = error or ""
         finally:
@@ -252,6 +271,7 @@ class RunWriter:
         k = len(t)
         if k == 0:
             return
+        self._open()
         for ds, val in ((self.t, t), (self.e, e), (self.m, m)):
             self._grow(ds, k)
             ds[-k:] = val
@@ -284,6 +304,7 @@ class RunWriter:
         (:mod:`.xdmf`)."""
         from ..damage.fragments import find_fragments
 
+        self._open()
         self._warm.join()
         st = carry.state
         sim = self.sim
@@ -346,6 +367,7 @@ class RunWriter:
         and ``extra`` entries), the plots.  A failure in the damage outputs or
         the plots is a warning: it never loses the rest."""
         sim = res.sim
+        self._open()
         # the final state (the last good one after a failed check), unless it
         # is the last snapshot already
         if self.n_written and float(sim.carry.state.t) != self.last_snap_t:

@@ -134,6 +134,10 @@ def gauges_from(res, bodies, layer, defaults=(), position=None, default_body=Non
         field = spec.get("field", "stress_xx")
         if field not in GAUGE_FIELDS:
             raise ConfigError(f"gauges.{name}.field = {field!r}: expected one of {', '.join(GAUGE_FIELDS)}")
+        dim = np.asarray(bodies[0].X).shape[1]
+        if field.startswith(("velocity_", "displacement_")) and "xyz".index(field[-1]) >= dim:
+            raise ConfigError(f"gauges.{name}.field = {field!r}: a {dim}-D run has no {field[-1]} component "
+                              f"(its particles move along {', '.join('xyz'[:dim])} only)")
         bi = names.index(body)
         if "particles" in spec:
             idx = np.atleast_1d(np.asarray(spec["particles"], int))

@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import ConfigError, Key
+from ..files import save_figure
 from ..materials.explosive import Detonation
 from ..sph.ghosts import SymmetryPlane
 from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema,
@@ -213,7 +214,7 @@ def plot(out, r, summ):
     ax[1].set_xlabel("x (cm)")
     ax[1].set_ylabel("particle velocity (m/s)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "profile.png"), dpi=100)
+    save_figure(fig, os.path.join(out, "profile.png"), dpi=100)
     plt.close(fig)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     ax[0].plot(r.time, r.x_p_max[:, 0], ".", ms=3, label="pressure peak")
@@ -226,5 +227,5 @@ def plot(out, r, summ):
     ax[1].set_xlabel("t (µs)")
     ax[1].set_ylabel("peak pressure (GPa)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "front.png"), dpi=100)
+    save_figure(fig, os.path.join(out, "front.png"), dpi=100)
     plt.close(fig)

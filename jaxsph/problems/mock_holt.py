@@ -99,6 +99,7 @@ import os
 import numpy as np
 
 from ..config import ConfigError, Key
+from ..files import atomic_write, save_figure
 from ..materials.library import LIBRARY
 from .common import CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema, materials_from
 
@@ -543,13 +544,13 @@ def write_run(out, cfg_toml, r, summ, mon, argv=None):
 
     os.makedirs(out, exist_ok=True)
     if cfg_toml is not None:
-        with open(os.path.join(out, "config.toml"), "w") as f:
+        with atomic_write(os.path.join(out, "config.toml")) as f:
             f.write(cfg_toml)
     s = dict(summ)
     s["provenance"] = provenance(argv)
-    with open(os.path.join(out, "summary.json"), "w") as f:
+    with atomic_write(os.path.join(out, "summary.json")) as f:
         json.dump(s, f, indent=1, default=float)
-    with open(os.path.join(out, "history.csv"), "w") as f:
+    with atomic_write(os.path.join(out, "history.csv")) as f:
         f.write("time_us,wall_velocity_m_s,energy_error,ke_products,ie_products,ke_case,ie_case,contact_case,"
                 "pe_interface\n")
         for k in range(len(r.time)):
@@ -557,7 +558,7 @@ def write_run(out, cfg_toml, r, summ, mon, argv=None):
                     + ",".join(f"{v:.8g}" for v in (r.energy_ul[k, 0], r.energy_ul[k, 1], r.energy_tl[k, 0],
                                                      r.energy_tl[k, 1], r.energy_tl[k, 2], r.pe_interface[k])) + "\n")
     fr = fragments(r.sim)
-    with open(os.path.join(out, "fragments.csv"), "w") as f:
+    with atomic_write(os.path.join(out, "fragments.csv")) as f:
         f.write("mass_g_per_cm,particles,vx_m_s,vy_m_s\n")
         for k in range(fr.n):
             f.write(f"{fr.mass[k]:.8g},{fr.count[k]},{1e4 * fr.velocity[k, 0]:.6g},{1e4 * fr.velocity[k, 1]:.6g}\n")
@@ -601,7 +602,7 @@ def plot_rings(plt, out, r, mon):
     quarter = " (quarter sector; pieces of the full ring)" if sim.meta.get("sector", "full") == "quarter" else ""
     fig.suptitle(f"Mock–Holt {sim.meta['dim']}-D{quarter}: iron coloured by fragment, products grey")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "rings.png"), dpi=110)
+    save_figure(fig, os.path.join(out, "rings.png"), dpi=110)
     plt.close(fig)
 
 
@@ -615,7 +616,7 @@ def plot_mott(plt, out, summ, masses):
     ax.set_title(f"Mott plot: {summ['n_fragments']} fragments, {summ['n_fragments_10plus']} of ≥ 10 particles")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "mott.png"), dpi=110)
+    save_figure(fig, os.path.join(out, "mott.png"), dpi=110)
     plt.close(fig)
 
 
@@ -633,5 +634,5 @@ def plot_history(plt, out, r, summ):
     b.set_xlabel("t (µs)")
     b.set_ylabel("energy error (% of chemical)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "history.png"), dpi=110)
+    save_figure(fig, os.path.join(out, "history.png"), dpi=110)
     plt.close(fig)

@@ -74,6 +74,7 @@ import numpy as np
 
 from ..builder import Body, assemble
 from ..config import ConfigError, Key
+from ..files import save_figure
 from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from,
                      material_schema, materials_from)
 
@@ -232,7 +233,7 @@ def plot_gauges(out_dir, res):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(f"{out_dir}/gauges.png", dpi=120)
+    save_figure(fig, f"{out_dir}/gauges.png", dpi=120)
     plt.close(fig)
 
 
@@ -266,7 +267,7 @@ def plot_damage(out_dir, sim):
                  f"(≥ {PIECE_MIN_PARTICLES} particles) + {int(debris.sum())} debris", fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(f"{out_dir}/damage.png", dpi=120)
+    save_figure(fig, f"{out_dir}/damage.png", dpi=120)
     plt.close(fig)
 
 

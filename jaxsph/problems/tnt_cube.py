@@ -32,6 +32,7 @@ import os
 import numpy as np
 
 from ..config import Key
+from ..files import save_figure
 from ..materials.explosive import Detonation
 from ..sph.ghosts import SymmetryPlane
 from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema,
@@ -205,5 +206,5 @@ def plot(out, r):
     ax[2].set_xlabel("t (µs)")
     ax[2].set_ylabel("peak pressure (GPa)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "pressure.png"), dpi=90)
+    save_figure(fig, os.path.join(out, "pressure.png"), dpi=90)
     plt.close(fig)

@@ -19,6 +19,7 @@ import numpy as np
 from ..config import Key
 from ..materials.library import LIBRARY
 from .common import material_schema, materials_from
+from ..files import atomic_write
 
 EXPLOSIVES = tuple(k for k in ("comp_b", "tnt") if k in LIBRARY)
 
@@ -54,13 +55,13 @@ def write_outputs(out, cfg_toml, res, summary, argv=None):
 
     os.makedirs(out, exist_ok=True)
     if cfg_toml is not None:
-        with open(os.path.join(out, "config.toml"), "w") as f:
+        with atomic_write(os.path.join(out, "config.toml")) as f:
             f.write(cfg_toml)
     summary = dict(summary)
     summary["provenance"] = provenance(argv)
-    with open(os.path.join(out, "summary.json"), "w") as f:
+    with atomic_write(os.path.join(out, "summary.json")) as f:
         json.dump(summary, f, indent=1, default=float)
-    with open(os.path.join(out, "history.csv"), "w", newline="") as f:
+    with atomic_write(os.path.join(out, "history.csv"), newline="") as f:
         w = csv.writer(f)
         d = res.x_p_max.shape[1]
         w.writerow(["time_us", "p_max_GPa"] + [f"x_p_max_{a}_cm" for a in "xyz"[:d]]
