@@ -12,8 +12,16 @@ clipped to its bounds.  Optimisers (optax): L-BFGS with a zoom line search
 :func:`calibration.loss.trace_loss` (model evaluated at ``t_meas + t_shift``
 with a C¹ interpolant) over :func:`calibration.loss.default_window`.
 
-Writes ``fit.json`` (fitted values with units, loss history, iterations,
-forward and gradient evaluations, wall time, Laplace uncertainties and the
+Before any simulation the trace is checked (:func:`prepare_trace`): readable,
+the expected columns, finite, enough rows, time strictly increasing, a
+signal, the arrival where the model can meet it, the fit window inside the
+trace with enough samples; each problem is one :class:`TraceError` (the
+command: one ``error: ...`` line, exit status 2).
+
+Writes ``fit.json`` (``converged`` and its ``reason``, parameters at their
+bounds, fitted values with units, loss history, iterations,
+forward and gradient evaluations, wall time, Laplace uncertainties — or why
+they are not available — and the
 Σ–D_crit correlation, an acoustic spall estimate), ``fit.png`` (data vs
 initial vs fitted trace) and ``landscape.png`` (the loss on a Σ × D_crit
 grid, one ``vmap``-ed batch of forward runs).
@@ -37,17 +45,22 @@ from jaxsph import api
 from jaxsph.output.writer import make_writable_dir
 from jaxsph.precision import require_float64
 
+from .acoustic import impedance
 from .loss import arrival_time, default_window, trace_loss, trace_residuals
 from .model import PARAM_PATHS, CalibrationError, SpallModel
-from .traces import TraceError, load_trace
+from .traces import TraceError, check_signal_and_arrival, check_window, load_trace
 from .uncertainty import laplace
 
-__all__ = ["Fit", "fit", "main", "BOUNDS", "UNITS"]
+__all__ = ["Fit", "fit", "main", "run_fit", "prepare_trace", "expected_plateau_GPa", "at_bounds", "outcome",
+           "BOUNDS", "UNITS", "BOUND_FRACTION"]
 
 # bounds and units of the fitted parameters (Σ, D_crit in log space)
 BOUNDS = {"spall_strength": (0.2, 5.0), "d_crit": (1e-4, 0.1), "t_shift": (-1.0, 1.0)}
 UNITS = {"spall_strength": "GPa", "d_crit": "cm", "t_shift": "us"}
 DEFAULT_INIT = {"spall_strength": 0.8, "d_crit": 0.012, "t_shift": 0.0}
+#: a fitted value within this fraction of its bound range (log range for Σ and
+#: D_crit) from a bound is "at its bound": the fit is then not converged
+BOUND_FRACTION = 0.01
 
 
 def _to_z(name, val):
@@ -121,7 +134,9 @@ def _check(over):
 
 def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, lr: float = 0.05,
         tol: float = 1e-10, log=print):
-    """Minimise the loss; returns a dict (history, values, counts, wall time)."""
+    """Minimise the loss; returns a dict (history, values, counts, wall time,
+    ``converged`` and ``reason``: tolerance reached, or max-iter reached, or
+    — LM — stalled; a non-finite final loss is not converged)."""
     z = problem.z0(init)
     hist = []
     t0 = time.perf_counter()
@@ -153,6 +168,8 @@ def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, 
     # checkpointed scan and its gradient, about a minute) a second time
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=x.dtype), opt.init(z))
     prev = None
+    converged = False
+    reason = f"max-iter reached: {max_iter} iterations without the loss settling (relative change < {tol:g})"
     for it in range(max_iter):
         z_new, state, value, grad = one(z, state)
         problem.n_grad += 1
@@ -163,6 +180,9 @@ def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, 
         if not np.isfinite(value):
             raise CalibrationError(f"loss is not finite at iteration {it} ({th})")
         if prev is not None and abs(prev - value) < tol * max(abs(value), 1e-30) and it > 2:
+            converged = True
+            reason = (f"tolerance reached: relative loss change {abs(prev - value) / max(abs(value), 1e-30):.2g}"
+                      f" < {tol:g} at iteration {it}")
             z = z_new
             break
         prev = value
@@ -171,7 +191,16 @@ def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, 
     _check(over)
     wall = time.perf_counter() - t0
     th = {k: float(v) for k, v in problem.theta(z).items()}
-    return {"theta": th, "loss": float(L), "history": hist, "iterations": len(hist), "wall_s": wall, "z": z}
+    return _result(th, L, hist, wall, z, converged, reason)
+
+
+def _result(th, L, hist, wall, z, converged, reason):
+    """The optimiser's result dict; a non-finite final loss is never converged."""
+    L = float(L)
+    if not math.isfinite(L):
+        converged, reason = False, f"non-finite loss ({L}) at the final parameters"
+    return {"theta": th, "loss": L, "history": hist, "iterations": len(hist), "wall_s": wall, "z": z,
+            "converged": converged, "reason": reason}
 
 
 def _fit_lm(problem, z, max_iter, tol, log, t0):
@@ -192,7 +221,12 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
     problem.n_grad += 1
     cost = float(jnp.mean(r**2))
     scale2 = float(np.max(np.abs(problem.y_meas))) ** 2
+    if not (scale2 > 0 and math.isfinite(cost)):
+        raise CalibrationError(f"LM: the starting cost {cost} or the trace's peak {math.sqrt(scale2)} GPa "
+                               "is not usable (non-finite or zero)")
     hist = []
+    converged = False
+    reason = f"max-iter reached: {max_iter} iterations without the cost settling (relative decrease < 1e-06)"
     for it in range(max_iter):
         th = {k: float(v) for k, v in problem.theta(z).items()}
         hist.append({"iteration": it, "loss": cost / scale2, **th, "lambda": lam})
@@ -210,6 +244,8 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
                 break
             lam *= 10.0
         if not accepted:
+            reason = (f"stalled: no step lowered the cost (8 tries, damping up to {lam:.2g}); "
+                      "not checked to be a minimum")
             break
         z = z - step
         rel = (cost - c_new) / cost
@@ -219,12 +255,12 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
         problem.n_forward += 1
         problem.n_grad += 1
         if rel < 1e-6:
+            converged, reason = True, f"tolerance reached: relative cost decrease {rel:.2g} < 1e-06 at iteration {it}"
             break
     L, over = jax.jit(problem.loss_z)(z)
     _check(over)
     th = {k: float(v) for k, v in problem.theta(z).items()}
-    return {"theta": th, "loss": float(L), "history": hist, "iterations": len(hist),
-            "wall_s": time.perf_counter() - t0, "z": z}
+    return _result(th, L, hist, time.perf_counter() - t0, z, converged, reason)
 
 
 def uncertainty(problem: Fit, th: dict):
@@ -347,20 +383,25 @@ def initial_shift(t_model, y_model, t_meas, y_meas, frac=0.2):
     return shift, f"arrival-aligned (model {ta_model:.4f} us, measured {ta_meas:.4f} us)"
 
 
-def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
-            spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
-            t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
-    """The whole command: load, fit, uncertainty, landscape, plots, fit.json (enables JAX's float64)."""
-    require_float64("calibration.fit_spall.run_fit")
-    t_start = time.perf_counter()
-    tr = load_trace(trace_path, column=column)
-    shift_given = "t_shift" in (init or {})
-    init = {**DEFAULT_INIT, **(init or {})}
-    if window_after is not None and not (0.0 < window_after < 20.0):
-        raise ValueError(f"--window-after = {window_after} us: expected a time after the arrival in (0, 20) us")
-    for p in params:
-        if p not in BOUNDS:
-            raise ValueError(f"unknown parameter {p!r}; fit one of {', '.join(BOUNDS)}")
+def expected_plateau_GPa(cfg) -> float:
+    """Window stress (GPa) of the pulse's plateau expected for the impact of
+    ``cfg`` by linear acoustics: flyer impedance ``Z_f`` at ``flyer.velocity``
+    on a target ``Z_t``, transmitted into a window ``Z_w``,
+    ``σ_w = 2 Z_w / (Z_t + Z_w) · Z_f Z_t v / (Z_f + Z_t)`` (``Z = ρ0 C``, the
+    bulk sound speed).  A yardstick for "is there a signal" only: for the
+    Panov shot it gives 0.73 GPa where the shock run's plateau is about 1.0 GPa."""
+    mats = cfg["materials"]
+
+    def z(part):
+        m = mats[cfg[part]["material"]]
+        return impedance(m["rho0"], m["C"] / 1e3)
+
+    zf, zt, zw = z("flyer"), z("target"), z("window")
+    v = float(cfg["flyer"]["velocity"])  # m/s
+    return float(2 * zw / (zt + zw) * zf * zt * v / (zf + zt) / 1e9)
+
+
+def _model_config(dim=1, spacing_mm=0.05, damage_model="cochran-banner", width=None, softening=None):
     cfg = api.config_for("panov", dim=dim, sph__spacing=f"{spacing_mm} mm", damage__model=damage_model)
     if damage_model == "cochran-banner-thesis":
         cfg = api.set_config(cfg, "damage.area", "interaction")
@@ -368,10 +409,128 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         cfg = api.set_config(cfg, "damage.width", width)
     if softening is not None:
         cfg = api.set_config(cfg, "damage.softening", softening)
-    window = default_window(tr.time_us, tr.stress_GPa,
-                            **({} if window_after is None else {"after_us": window_after}))
+    return cfg
+
+
+def check_options(params=("spall_strength", "d_crit", "t_shift"), window_after=None, max_iter=30, landscape_n=8):
+    """One-line ``ValueError`` on an option the fit cannot use (before any work)."""
+    if window_after is not None and not (0.0 < window_after < 20.0):
+        raise ValueError(f"--window-after = {window_after} us: expected a time after the arrival in (0, 20) us")
+    for p in params:
+        if p not in BOUNDS:
+            raise ValueError(f"unknown parameter {p!r}; fit one of {', '.join(BOUNDS)}")
+    if not params:
+        raise ValueError(f"--params is empty; fit one or more of {', '.join(BOUNDS)}")
+    if not max_iter >= 1:
+        raise ValueError(f"--max-iter = {max_iter}: expected at least 1")
+    if not landscape_n >= 0:
+        raise ValueError(f"--landscape = {landscape_n}: expected 0 (none) or a grid size")
+
+
+def prepare_trace(trace_path, cfg, *, column=None, window_after=None, t_split=3.5):
+    """Load and check a measured trace for a fit of the model ``cfg``, before
+    any simulation: :func:`calibration.traces.load_trace` (readable, the
+    columns, finite, ``MIN_SAMPLES`` rows, time strictly increasing, units),
+    then a signal of at least ``MIN_SIGNAL_FRACTION`` of
+    :func:`expected_plateau_GPa`, the arrival in the measured-time range the
+    model's (before ``t_split``) can be shifted onto within ``BOUNDS["t_shift"]``,
+    and the fit window inside the trace with ``MIN_WINDOW_SAMPLES`` samples.
+    Returns ``(trace, window, arrival_us)``; raises :class:`TraceError`."""
+    path = os.fspath(trace_path)
+    if not os.path.exists(path):
+        raise TraceError(f"--trace {path!r}: no such file")
+    tr = load_trace(path, column=column)
+    lo, hi = BOUNDS["t_shift"]  # t_model = t_meas + t_shift, the model's arrival in (0, t_split)
+    ta = check_signal_and_arrival(tr, expected_plateau_GPa(cfg), (-hi, t_split - lo))
+    window = default_window(tr.time_us, tr.stress_GPa, **({} if window_after is None else {"after_us": window_after}))
+    window = tuple(float(w) for w in window)
+    check_window(tr, window)
+    return tr, window, ta
+
+
+def at_bounds(theta: dict, names, frac: float = BOUND_FRACTION) -> dict:
+    """The fitted parameters within ``frac`` of their bound range (log range
+    for Σ and D_crit) from a bound: ``{name: {"bound", "limit", "value", "unit"}}``."""
+    out = {}
+    for n in names:
+        lo, hi = BOUNDS[n]
+        v = float(theta[n])
+        if n == "t_shift":
+            s = (v - lo) / (hi - lo)
+        else:
+            s = (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)) if v > 0 else 0.0
+        if s <= frac or s >= 1 - frac:
+            side, lim = ("lower", lo) if s <= frac else ("upper", hi)
+            out[n] = {"bound": side, "limit": lim, "value": v, "unit": UNITS[n]}
+    return out
+
+
+def outcome(res: dict, unc, names, unc_error=None) -> dict:
+    """Whether a fit converged, and why (not): the optimiser's stop
+    (``res["converged"]``, ``res["reason"]``), no parameter at its bound
+    (:func:`at_bounds`), and finite error bars (``unc`` from
+    :func:`uncertainty`, or None with ``unc_error`` the reason).  Returns
+    ``{"converged", "reason", "at_bounds", "stderr_available": {name: bool},
+    "stderr_note"}``."""
+    converged = bool(res["converged"])
+    reasons = [res["reason"]]
+    bounds = at_bounds(res["theta"], names)
+    if bounds:
+        converged = False
+        reasons.append(", ".join(f"{n} at its {b['bound']} bound {b['limit']:g} {b['unit']}" for n, b in bounds.items()))
+    if unc is None:
+        ok = {n: False for n in names}
+        note = f"not available: {unc_error}"
+    else:
+        ok = {n: bool(np.isfinite(unc["stderr"][i])) for i, n in enumerate(names)}
+        note = None
+        if not all(ok.values()):
+            note = "not available: " + (unc.get("warning") or "non-finite Gauss-Newton covariance")
+    if not all(ok.values()):
+        converged = False
+        reasons.append(f"error bars of {', '.join(n for n in names if not ok[n])} {note}")
+    return {"converged": converged, "reason": "; ".join(reasons), "at_bounds": bounds, "stderr_available": ok,
+            "stderr_note": note}
+
+
+def _json_safe(x):
+    """Non-finite floats -> None (JSON has no inf/NaN), numpy scalars -> Python."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
+            spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
+            t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
+    """The whole command: check the trace, fit, uncertainty, landscape, plots,
+    fit.json (enables JAX's float64).  Returns fit.json's dict, with
+    ``converged`` and ``reason`` (see :func:`outcome`)."""
+    require_float64("calibration.fit_spall.run_fit")
+    t_start = time.perf_counter()
+    params = list(params)
+    check_options(params, window_after, max_iter, landscape_n)
+    shift_given = "t_shift" in (init or {})
+    init = {**DEFAULT_INIT, **(init or {})}
+    cfg = _model_config(dim, spacing_mm, damage_model, width, softening)
+    tr, window, ta_meas = prepare_trace(trace_path, cfg, column=column, window_after=window_after, t_split=t_split)
     t_end = float(window[1]) + BOUNDS["t_shift"][1] + 0.1
     model = SpallModel(cfg, t_split=t_split, t_end=t_end)
+    if "t_shift" in params:  # the exact form of prepare_trace's arrival check, now that the model's is known
+        ta_model = arrival_time(model.t_pre, model.y_pre, 0.2 * float(np.max(tr.stress_GPa)))
+        lo, hi = BOUNDS["t_shift"]
+        if ta_model is not None and not lo <= ta_model - ta_meas <= hi:
+            raise TraceError(f"{tr.source}: the measured arrival at {ta_meas:.4f} us needs a time shift of "
+                             f"{ta_model - ta_meas:.4f} us to meet the model's ({ta_model:.4f} us), outside the "
+                             f"t_shift bounds {lo:g}..{hi:g} us; put the trace's time zero near the impact")
     shift_init = "given" if shift_given else "default"
     if not shift_given and "t_shift" in params:
         shift, shift_init = initial_shift(model.t_pre, model.y_pre, tr.time_us, tr.stress_GPa)
@@ -384,47 +543,72 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         f"{problem.window[0]:.3f}-{problem.window[1]:.3f} us); model {dim}-D, spacing {spacing_mm} mm")
     res = fit(problem, init, optimizer=optimizer, max_iter=max_iter, log=log)
     th = res["theta"]
-    unc = uncertainty(problem, th)
+    names = problem.names
+    try:
+        unc, unc_error = uncertainty(problem, th), None
+    except ValueError as e:  # non-finite Jacobian or residuals at the end point
+        unc, unc_error = None, str(e)
+    oc = outcome(res, unc, names, unc_error)
     land = landscape(problem, th, n=landscape_n) if landscape_n else None
     y0 = model.trace({k: v for k, v in init.items() if k in PARAM_PATHS})
     y1 = model.trace({k: v for k, v in th.items() if k in PARAM_PATHS})
     os.makedirs(out, exist_ok=True)
     _plots(out, problem, np.asarray(y0), np.asarray(y1), init["t_shift"], th.get("t_shift", 0.0), land)
-    names = problem.names
+    stderr = {k: (float(unc["stderr"][i]) if oc["stderr_available"][k] else None) for i, k in enumerate(names)}
+    try:
+        acoustic = acoustic_estimate(problem, th)
+    except ValueError as e:
+        acoustic = {"note": f"not available: {e}"}
     out_json = {
+        "converged": oc["converged"], "reason": oc["reason"], "at_bounds": oc["at_bounds"],
         "trace": tr.source, "trace_header": tr.meta,
         "model": {"dim": dim, "spacing_mm": spacing_mm, "t_split_us": model.t_split, "dt_us": model.dt,
                   "damage_model": cfg["damage"]["model"], "smooth_width": float(model.sim.params.damage.width)},
         "window_us": list(problem.window),
-        "optimizer": optimizer, "iterations": res["iterations"],
+        "optimizer": optimizer, "iterations": res["iterations"], "max_iter": max_iter,
+        "optimizer_stop": res["reason"],
         "forward_evaluations": problem.n_forward, "gradient_evaluations": problem.n_grad,
         "wall_s": round(time.perf_counter() - t_start, 2), "fit_wall_s": round(res["wall_s"], 2),
         "initial": {k: {"value": init[k], "unit": UNITS[k]} for k in names},
         "initial_t_shift": shift_init,
-        "fitted": {k: {"value": th[k], "unit": UNITS[k],
-                       "stderr": float(unc["stderr"][i])} for i, k in enumerate(names)},
+        "fitted": {k: {"value": th[k], "unit": UNITS[k], "stderr": stderr[k],
+                       **({} if stderr[k] is not None else {"stderr_note": oc["stderr_note"]})} for k in names},
         "fixed": {k: {"value": v, "unit": UNITS[k]} for k, v in fixed.items()},
         "loss": res["loss"],
-        "correlation": {"names": names, "matrix": np.asarray(unc["corr"]).tolist()},
-        "laplace": {"s2_GPa2": float(unc["s2"]), "dof": int(unc["dof"]), "cond": float(unc["cond"]),
-                    "ill_conditioned": bool(unc["ill_conditioned"])},
         "history": res["history"],
-        "acoustic_cross_check": acoustic_estimate(problem, th),
+        "acoustic_cross_check": acoustic,
     }
+    if unc is not None:
+        out_json["correlation"] = {"names": names, "matrix": np.asarray(unc["corr"]).tolist()}
+        out_json["laplace"] = {"s2_GPa2": float(unc["s2"]), "dof": int(unc["dof"]), "cond": float(unc["cond"]),
+                               "ill_conditioned": bool(unc["ill_conditioned"]), "warning": unc["warning"]}
     if land is not None:
         out_json["landscape"] = {"spall_strength_GPa": land[0].tolist(), "d_crit_cm": land[1].tolist(),
                                  "loss": land[2].tolist()}
+    out_json = _json_safe(out_json)
     with open(os.path.join(out, "fit.json"), "w") as f:
-        json.dump(out_json, f, indent=2)
-    log("fitted: " + ", ".join(f"{k} = {th[k]:.5g} ± {unc['stderr'][i]:.2g} {UNITS[k]}" for i, k in enumerate(names))
+        json.dump(out_json, f, indent=2, allow_nan=False)
+
+    def pm(k):
+        return f"± {stderr[k]:.2g}" if stderr[k] is not None else "(error bar n/a)"
+
+    log("fitted: " + ", ".join(f"{k} = {th[k]:.5g} {pm(k)} {UNITS[k]}" for k in names)
         + f"; {res['iterations']} iterations, {problem.n_forward} forward / {problem.n_grad} gradient evaluations,"
         f" {out_json['wall_s']} s; wrote {out}/")
+    if oc["converged"]:
+        log(f"converged: {oc['reason']}")
+    else:
+        log(f"NOT converged: {oc['reason']} — the values are not a fitted optimum and their error bars "
+            "are not to be trusted")
     return out_json
 
 
 def main(argv=None, prog="python -m calibration.fit_spall"):
     """Command line entry (also ``jaxsph fit``, with ``prog`` its name);
-    enables JAX's float64 (the model runs in float64), not at import."""
+    enables JAX's float64 (the model runs in float64), not at import.
+    Exit status 0 after a fit (its last line and ``fit.json`` say whether it
+    converged), 2 with one ``error: ...`` line on bad input (checked before
+    any simulation) or a fit that cannot go on, 130 on an interrupt."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("--trace", required=True,
                     help="measured trace: CSV time_us,stress_GPa | HDF5 | jaxsph gauges.csv/result.h5 (required)")
@@ -451,25 +635,41 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
     ap.add_argument("--force", action="store_true", help="overwrite an earlier fit in --out (fit.json, fit.png, "
                     "landscape.png; default: refuse)")
     a = ap.parse_args(argv)
+    from jaxsph.precision import PrecisionError
+
+    params = [p.strip() for p in a.params.split(",") if p.strip()]
+    out_existed = os.path.exists(a.out)
     try:
         # every input checked, and --out opened, before the (minutes-long) fit starts
         init = parse_init(a.init)
+        check_options(params, a.window_after, a.max_iter, a.landscape)
         check_out(a.out, a.force)
-        if not os.path.isfile(a.trace):
-            raise TraceError(f"--trace {a.trace!r}: no such file")
-        load_trace(a.trace, column=a.column)
+        require_float64("calibration.fit_spall")
+        prepare_trace(a.trace, _model_config(a.dim, a.spacing, a.damage, a.width, a.softening), column=a.column,
+                      window_after=a.window_after)
         if a.force:  # nothing of the earlier fit is left beside the new one (e.g. landscape.png with --landscape 0)
             for f in FIT_OUTPUTS:
                 if os.path.exists(os.path.join(a.out, f)):
                     os.remove(os.path.join(a.out, f))
-        run_fit(a.trace, a.out, dim=a.dim, params=[p.strip() for p in a.params.split(",") if p.strip()],
+        run_fit(a.trace, a.out, dim=a.dim, params=params,
                 init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
                 landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
                 window_after=a.window_after, softening=a.softening)
-    except (TraceError, CalibrationError, ValueError, OSError) as e:
+    except (TraceError, CalibrationError, ValueError, OSError, PrecisionError) as e:
+        _drop_if_created(a.out, out_existed)
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        _drop_if_created(a.out, out_existed)
+        print("error: interrupted; no fit.json written", file=sys.stderr)
+        return 130
     return 0
+
+
+def _drop_if_created(out, existed):
+    """Remove ``out`` if this command created it and left it empty."""
+    if not existed and os.path.isdir(out) and not os.listdir(out):
+        os.rmdir(out)
 
 
 FIT_OUTPUTS = ("fit.json", "fit.png", "landscape.png")

@@ -28,7 +28,8 @@ import re
 import numpy as np
 
 __all__ = ["Trace", "TraceError", "load_trace", "write_trace_csv", "TIME_UNITS", "STRESS_UNITS",
-           "MIN_SAMPLES"]
+           "MIN_SAMPLES", "MIN_WINDOW_SAMPLES", "MIN_SIGNAL_FRACTION", "check_signal_and_arrival",
+           "check_window"]
 
 #: multiply a time in this unit by the factor to get µs
 TIME_UNITS = {"s": 1e6, "ms": 1e3, "us": 1.0, "µs": 1.0, "μs": 1.0, "ns": 1e-3, "ps": 1e-6}
@@ -37,6 +38,15 @@ STRESS_UNITS = {"Pa": 1e-9, "kPa": 1e-6, "MPa": 1e-3, "GPa": 1.0, "bar": 1e-4, "
                 "Mbar": 100.0}
 #: fewest samples a trace may have
 MIN_SAMPLES = 10
+#: fewest measured samples inside a fit window (:func:`check_window`): the
+#: pull-back and the reload of a spall signal are each a few hundred ns wide,
+#: so over the default 3.4 µs window this is a sample every ~70 ns or finer, and
+#: the Laplace error bars (noise variance from ``m − p`` residuals, p ≤ 3) rest
+#: on many more residuals than parameters
+MIN_WINDOW_SAMPLES = 50
+#: a trace whose largest compressive stress is below this fraction of the
+#: plateau expected for the impact holds no signal (:func:`check_signal_and_arrival`)
+MIN_SIGNAL_FRACTION = 0.1
 # plausibility limits for the unit checks (plate impact: µs-long records, < 200 GPa)
 _MAX_STRESS_GPA = 200.0
 _SPAN_US = (1e-3, 1e3)
@@ -159,7 +169,7 @@ def _validate(path, t_raw, s_raw, tu, su, pos):
         return f"{path}, {pos(i)}"
 
     if n < MIN_SAMPLES:
-        raise TraceError(f"{path}: only {n} samples; need at least {MIN_SAMPLES}")
+        raise TraceError(f"{path}: only {n} sample{'' if n == 1 else 's'}; need at least {MIN_SAMPLES}")
     for arr, what in ((t_raw, "time"), (s_raw, "stress")):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
@@ -188,6 +198,67 @@ def _validate(path, t_raw, s_raw, tu, su, pos):
         raise TraceError(f"{loc(k)}: stress values up to {s[k]:.6g} GPa after converting from "
                          f"{su}: above {_MAX_STRESS_GPA:g} GPa; check the stress unit")
     return t, s
+
+
+def _arrival_np(t, y, level):
+    """First time ``y`` reaches ``level``, linear between samples (``t[0]`` if at once)."""
+    k = int(np.argmax(y >= level))
+    if k == 0:
+        return float(t[0])
+    return float(t[k - 1] + (level - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]))
+
+
+def check_signal_and_arrival(trace: Trace, expected_plateau_GPa: float, arrival_range_us, frac: float = 0.2,
+                             min_signal_fraction: float = MIN_SIGNAL_FRACTION) -> float:
+    """Refuse a trace without a signal or with its arrival where the model cannot meet it.
+
+    Cheap checks before any simulation, on a trace :func:`load_trace` accepted:
+
+    * a signal: the largest compressive stress is at least
+      ``min_signal_fraction`` of ``expected_plateau_GPa`` (an all-zero column,
+      a tension-positive sign convention or the wrong column fail here);
+    * the arrival, the first time the stress reaches ``frac`` of its maximum
+      (the arrival of :func:`calibration.loss.default_window`), lies in
+      ``arrival_range_us`` (µs, measured time).
+
+    Returns the arrival (µs); raises :class:`TraceError` naming the source.
+    """
+    t, y = trace.time_us, trace.stress_GPa
+    k = int(np.argmax(y))
+    peak = float(y[k]) + 0.0  # no "-0"
+    need = min_signal_fraction * expected_plateau_GPa
+    if not peak >= need:
+        raise TraceError(f"{trace.source}: no signal: the largest compressive stress is {peak:.3g} GPa "
+                         f"(at {t[k]:.6g} us), below {min_signal_fraction:.0%} of the {expected_plateau_GPa:.3g} GPa "
+                         f"plateau expected for this impact ({need:.3g} GPa); an empty column, the wrong column, "
+                         f"or tension counted positive (compression must be positive)?")
+    ta = _arrival_np(t, y, frac * peak)
+    lo, hi = (float(x) for x in arrival_range_us)
+    if not lo <= ta <= hi:
+        raise TraceError(f"{trace.source}: the wave arrives at {ta:.6g} us ({frac:.0%} of the peak), outside "
+                         f"{lo:g}..{hi:g} us, where the model's arrival can be met within the time-shift bounds; "
+                         f"put the trace's time zero near the impact")
+    return ta
+
+
+def check_window(trace: Trace, window, min_samples: int = MIN_WINDOW_SAMPLES):
+    """Refuse a fit window (measured time, µs) that the trace does not cover
+    (to half a sample spacing) or that holds fewer than ``min_samples``
+    samples (see :data:`MIN_WINDOW_SAMPLES` for why); :class:`TraceError`."""
+    t = trace.time_us
+    w0, w1 = (float(x) for x in window)
+    tol = 0.5 * float(np.median(np.diff(t)))
+    if w0 < t[0] - tol or w1 > t[-1] + tol:
+        raise TraceError(f"{trace.source}: the fit window {w0:.6g}..{w1:.6g} us is not inside the trace "
+                         f"({t[0]:.6g}..{t[-1]:.6g} us); the trace must cover it (a shorter --window-after "
+                         f"moves its end)")
+    n = int(np.count_nonzero((t >= w0) & (t <= w1)))
+    if n < min_samples:
+        raise TraceError(f"{trace.source}: only {n} samples in the fit window {w0:.6g}..{w1:.6g} us; need at "
+                         f"least {min_samples} (a sample every {1e3 * (w1 - w0) / min_samples:.0f} ns or finer: "
+                         f"the pull-back and the reload are a few hundred ns wide, and the error bars need many "
+                         f"more residuals than parameters)")
+    return n
 
 
 # --------------------------------------------------------------------------
@@ -226,11 +297,18 @@ def load_trace(path, column=None, time_unit=None, stress_unit=None) -> Trace:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(path)
+    if os.path.isdir(path):
+        raise TraceError(f"{path}: is a directory, not a trace file")
     import h5py  # only needed here; keeps the CSV path light
 
-    if h5py.is_hdf5(path):
-        return _load_h5(path, column, time_unit, stress_unit)
-    return _load_csv(path, column, time_unit, stress_unit)
+    try:
+        if h5py.is_hdf5(path):
+            return _load_h5(path, column, time_unit, stress_unit)
+        return _load_csv(path, column, time_unit, stress_unit)
+    except UnicodeDecodeError as e:
+        raise TraceError(f"{path}: not a text (CSV) file nor HDF5 (undecodable byte at offset {e.start})") from None
+    except OSError as e:
+        raise TraceError(f"{path}: cannot read it ({e.strerror or e})") from None
 
 
 def _load_csv(path, column, time_unit, stress_unit):
