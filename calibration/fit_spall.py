@@ -169,7 +169,8 @@ def fit(problem: Fit, init: dict, optimizer: str = "lbfgs", max_iter: int = 30, 
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=x.dtype), opt.init(z))
     prev = None
     converged = False
-    reason = f"max-iter reached: {max_iter} iterations without the loss settling (relative change < {tol:g})"
+    reason = (f"max-iter reached: {max_iter} iteration{'' if max_iter == 1 else 's'} without the loss settling "
+              f"(relative change < {tol:g})")
     for it in range(max_iter):
         z_new, state, value, grad = one(z, state)
         problem.n_grad += 1
@@ -226,7 +227,8 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
                                "is not usable (non-finite or zero)")
     hist = []
     converged = False
-    reason = f"max-iter reached: {max_iter} iterations without the cost settling (relative decrease < 1e-06)"
+    reason = (f"max-iter reached: {max_iter} iteration{'' if max_iter == 1 else 's'} without the cost settling "
+              "(relative decrease < 1e-06)")
     for it in range(max_iter):
         th = {k: float(v) for k, v in problem.theta(z).items()}
         hist.append({"iteration": it, "loss": cost / scale2, **th, "lambda": lam})
