@@ -555,7 +555,10 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
     y0 = model.trace({k: v for k, v in init.items() if k in PARAM_PATHS})
     y1 = model.trace({k: v for k, v in th.items() if k in PARAM_PATHS})
     os.makedirs(out, exist_ok=True)
-    _plots(out, problem, np.asarray(y0), np.asarray(y1), init["t_shift"], th.get("t_shift", 0.0), land)
+    try:
+        _plots(out, problem, np.asarray(y0), np.asarray(y1), init["t_shift"], th.get("t_shift", 0.0), land)
+    except ValueError as e:  # e.g. a landscape without one finite loss: fit.json is still written
+        log(f"plots not written: {e}")
     stderr = {k: (float(unc["stderr"][i]) if oc["stderr_available"][k] else None) for i, k in enumerate(names)}
     try:
         acoustic = acoustic_estimate(problem, th)
