@@ -479,7 +479,8 @@ def outcome(res: dict, unc, names, unc_error=None) -> dict:
     bounds = at_bounds(res["theta"], names)
     if bounds:
         converged = False
-        reasons.append(", ".join(f"{n} at its {b['bound']} bound {b['limit']:g} {b['unit']}" for n, b in bounds.items()))
+        reasons.append(", ".join(f"{n} at its {b['bound']} bound {b['limit']:g} {b['unit']}"
+                                 for n, b in bounds.items()))
     if unc is None:
         ok = {n: False for n in names}
         note = f"not available: {unc_error}"

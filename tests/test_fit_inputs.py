@@ -59,7 +59,7 @@ BAD = {
     "window past the trace's end": (lambda t, y: (t, y), ["--window-after", "15"],
                                     ["fit window 2.29471..17.7947 us is not inside the trace (2.22045e-16..7.7 us)"]),
     "too few samples in the window": (lambda t, y: (t[::60], y[::60]), [],
-                                      [f"only 28 samples in the fit window", f"need at least {MIN_WINDOW_SAMPLES}"]),
+                                      ["only 28 samples in the fit window", f"need at least {MIN_WINDOW_SAMPLES}"]),
     "no stress column": (lambda t, y: (t, y), ["HEADER:time_us,velocity_m_s"], ["no stress column"]),
 }
 
@@ -154,7 +154,8 @@ def test_outcome_converged_only_when_every_check_holds():
     assert not oc["converged"]
     assert set(oc["at_bounds"]) == {"spall_strength", "t_shift"}
     assert oc["at_bounds"]["spall_strength"]["bound"] == "lower" and oc["at_bounds"]["t_shift"]["bound"] == "upper"
-    assert "spall_strength at its lower bound 0.2 GPa" in oc["reason"] and "t_shift at its upper bound 1 us" in oc["reason"]
+    assert "spall_strength at its lower bound 0.2 GPa" in oc["reason"]
+    assert "t_shift at its upper bound 1 us" in oc["reason"]
 
     oc = fit_spall.outcome(_res(INSIDE), _unc([0.1, np.inf, 0.01], "no sensitivity to ['d_crit']"), NAMES)
     assert not oc["converged"] and oc["stderr_available"] == {"spall_strength": True, "d_crit": False, "t_shift": True}
