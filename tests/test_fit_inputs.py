@@ -119,6 +119,27 @@ def test_bad_options_are_refused_before_any_simulation(args, words, tmp_path, ca
     assert words in err
 
 
+class _ArrivalOnly:
+    """A stand-in for SpallModel's pre-run: the pulse arrives at 3.1 µs (the
+    1-D model's, to 0.02 µs)."""
+
+    def __init__(self, cfg, t_split, t_end):
+        self.t_pre = np.linspace(0.0, t_split, 351)
+        self.y_pre = np.clip((self.t_pre - 3.1) / 0.05, 0.0, 1.0)
+
+
+def test_arrival_the_shift_bounds_cannot_reach_is_refused_before_the_fit(synthetic, tmp_path, capsys, monkeypatch):
+    """An arrival inside the loose range checked before any simulation (4.29 µs)
+    but 1.18 µs after the model's (3.11 µs at 20 % of the measured peak): refused once the model's arrival is known,
+    before the fit (the pre-run here a stand-in)."""
+    t, y = synthetic
+    path = _write(tmp_path / "late.csv", t + 1.5, y)
+    monkeypatch.setattr(fit_spall, "SpallModel", _ArrivalOnly)
+    err = _one_line_error(capsys, fit_spall.main(["--trace", str(path), "--out", str(tmp_path / "o")]))
+    assert "late.csv" in err and "measured arrival at 4.2947 us needs a time shift of -1.1840 us" in err, err
+    assert "outside the t_shift bounds -1..1 us" in err
+
+
 def test_the_good_trace_passes_the_checks(no_simulation):
     """The shipped synthetic trace passes (the checks are not refusing everything):
     the window 0.5 µs before to 2.9 µs after the 20 %-of-peak arrival."""
