@@ -130,8 +130,9 @@ class _ArrivalOnly:
 
 def test_arrival_the_shift_bounds_cannot_reach_is_refused_before_the_fit(synthetic, tmp_path, capsys, monkeypatch):
     """An arrival inside the loose range checked before any simulation (4.29 µs)
-    but 1.18 µs after the model's (3.11 µs at 20 % of the measured peak): refused once the model's arrival is known,
-    before the fit (the pre-run here a stand-in)."""
+    but 1.18 µs after the model's (3.11 µs at 20 % of the measured peak):
+    refused once the model's arrival is known, before the fit (the pre-run
+    here a stand-in)."""
     t, y = synthetic
     path = _write(tmp_path / "late.csv", t + 1.5, y)
     monkeypatch.setattr(fit_spall, "SpallModel", _ArrivalOnly)
