@@ -42,6 +42,8 @@ import numpy as np
 import optax
 
 from jaxsph import api
+from jaxsph.api import owned
+from jaxsph.files import atomic_write, save_figure
 from jaxsph.output.writer import make_writable_dir
 from jaxsph.precision import require_float64
 
@@ -351,7 +353,7 @@ def _plots(out, problem, res0_y, fit_y, shift0, shift, land):
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "fit.png"), dpi=120)
+    save_figure(fig, os.path.join(out, "fit.png"), dpi=120)
     plt.close(fig)
     if land is not None:
         s, d, L = land
@@ -363,7 +365,7 @@ def _plots(out, problem, res0_y, fit_y, shift0, shift, land):
         ax.set_xlabel("spall strength Σ (GPa)")
         ax.set_ylabel("D_crit (µm)")
         fig.tight_layout()
-        fig.savefig(os.path.join(out, "landscape.png"), dpi=120)
+        save_figure(fig, os.path.join(out, "landscape.png"), dpi=120)
         plt.close(fig)
 
 
@@ -592,8 +594,9 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         out_json["landscape"] = {"spall_strength_GPa": land[0].tolist(), "d_crit_cm": land[1].tolist(),
                                  "loss": land[2].tolist()}
     out_json = _json_safe(out_json)
-    with open(os.path.join(out, "fit.json"), "w") as f:
-        json.dump(out_json, f, indent=2, allow_nan=False)
+    text = json.dumps(out_json, indent=2, allow_nan=False)
+    with atomic_write(os.path.join(out, "fit.json")) as f:
+        f.write(text)
 
     def pm(k):
         return f"± {stderr[k]:.2g}" if stderr[k] is not None else "(error bar n/a)"
@@ -649,18 +652,19 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
         # every input checked, and --out opened, before the (minutes-long) fit starts
         init = parse_init(a.init)
         check_options(params, a.window_after, a.max_iter, a.landscape)
-        check_out(a.out, a.force)
-        require_float64("calibration.fit_spall")
-        prepare_trace(a.trace, _model_config(a.dim, a.spacing, a.damage, a.width, a.softening), column=a.column,
-                      window_after=a.window_after)
-        if a.force:  # nothing of the earlier fit is left beside the new one (e.g. landscape.png with --landscape 0)
-            for f in FIT_OUTPUTS:
-                if os.path.exists(os.path.join(a.out, f)):
-                    os.remove(os.path.join(a.out, f))
-        run_fit(a.trace, a.out, dim=a.dim, params=params,
-                init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
-                landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
-                window_after=a.window_after, softening=a.softening)
+        with owned(a.out, [prog] + list(argv or sys.argv[1:])):  # one fit (or run) at a time in --out
+            check_out(a.out, a.force)
+            require_float64("calibration.fit_spall")
+            prepare_trace(a.trace, _model_config(a.dim, a.spacing, a.damage, a.width, a.softening), column=a.column,
+                          window_after=a.window_after)
+            if a.force:  # nothing of the earlier fit is left beside the new one (e.g. landscape.png with --landscape 0)
+                for f in FIT_OUTPUTS:
+                    if os.path.exists(os.path.join(a.out, f)):
+                        os.remove(os.path.join(a.out, f))
+            run_fit(a.trace, a.out, dim=a.dim, params=params,
+                    init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
+                    landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
+                    window_after=a.window_after, softening=a.softening)
     except (TraceError, CalibrationError, ValueError, OSError, PrecisionError) as e:
         _drop_if_created(a.out, out_existed)
         print(f"error: {e}", file=sys.stderr)
