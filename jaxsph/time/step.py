@@ -81,8 +81,8 @@ def step(carry: Carry, params, geom, static, f_ext=None):
                                contact_dissipated=st.ledger.contact_dissipated + lf.w_diss,
                                hourglass_work=st.ledger.hourglass_work + lf.w_hg,
                                damage_work=st.ledger.damage_work if D is st.D else
-                               st.ledger.damage_work + damage_work(st, kin, f, con, geom, static, dt)
-                               - contact_activation(f, clist, D, st.l_touch, l_touch, geom, params, static)),
+                               st.ledger.damage_work + _damage_ledger(st, kin, f, lf, con, clist, D, l_touch,
+                                                                      geom, params, static)),
         history=con.history,
     )
     errors = check(carry.errors, carry.step, dt, con.dt_stable, (lf.u, lf.v, con.s, con.p, con.E), static.n)
@@ -91,6 +91,15 @@ def step(carry: Carry, params, geom, static, f_ext=None):
     ke = gsum(0.25 * jnp.sum(geom.mass[:, None] * (st.v**2 + lf.v**2)), static)
     new = jax.tree_util.tree_map(lambda a, b: a if a is b else jnp.where(errors.failed, a, b), st, new)
     return Carry(state=new, clist=clist, errors=errors, step=carry.step + 1), (f.pe, ke)
+
+
+def _damage_ledger(st, kin, f, lf, con, clist, D, l_touch, geom, params, static):
+    """This step's ``damage_work``: :func:`damage_work` less
+    :func:`contact_activation`, plus :func:`softening_work` where the force
+    is softened."""
+    w = (damage_work(st, kin, f, con, geom, static, params.dt)
+         - contact_activation(f, clist, D, st.l_touch, l_touch, geom, params, static))
+    return w if lf.w_soft is None else w + lf.w_soft
 
 
 # ---- forces at n (SPEC §2 momentum, §6 contact) ---------------------------
@@ -108,6 +117,10 @@ class Forces(NamedTuple):
     rho0: jax.Array  # [N]
     active: jax.Array | None = None  # [N, C] contact weights at n (None without particle contact)
     pair_pe: jax.Array | None = None  # [N, C] each listed pair's spring potential at full weight
+    # [N, d] internal force of the bond weight that the softening takes out of the force (weights
+    # wb - force_weight; None where the force weight is wb): not applied, its work is booked
+    # (softening_work)
+    softened: jax.Array | None = None
 
 
 def forces(st, bw, clist, params, geom, static):
@@ -123,7 +136,12 @@ def forces(st, bw, clist, params, geom, static):
     else:  # updated reference: PK1 relative to it, F_rel = F F0^{-1}
         F_rel = relative_F(st.F, geom)
         P = det(F_rel)[:, None, None] * jnp.einsum("nab,ncb->nac", sigma, inv(F_rel))
-    fint = tlsph.internal_force(P, bw.L, geom, params.damage.force_weight(bw, st.D))
+    wf = params.damage.force_weight(bw, st.D)
+    fint = tlsph.internal_force(P, bw.L, geom, wf)
+    # the part of the bond force that the softening removed (damage.softening = stress): a
+    # ledger term only (softening_work); a model whose force weight is the bond weight itself
+    # (connectivity, reference, no damage) returns bw.wb, and then nothing is computed
+    f_soft = None if wf is bw.wb else tlsph.internal_force(P, bw.L, geom, bw.wb - wf)
 
     x = geom.X + st.u
     xe = extended_positions(x, geom)
@@ -145,7 +163,7 @@ def forces(st, bw, clist, params, geom, static):
     K_s, G, rho0 = _material_moduli(params, static, st, J, body_material(geom))
     f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
     total = fint + f_spring + f_damp + f_hg
-    return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0, active, pair_pe), clist
+    return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0, active, pair_pe, f_soft), clist
 
 
 def contact_weights(clist, br, D, geom, params):
@@ -212,6 +230,7 @@ class Leapfrog(NamedTuple):
     w_bc: jax.Array  # work of the velocity constraints
     w_diss: jax.Array  # energy removed by dampers
     w_hg: jax.Array  # energy removed by hourglass control
+    w_soft: jax.Array | None = None  # softening_work (None without a softened force)
 
 
 def leapfrog(st, f: Forces, params, geom, static):
@@ -228,7 +247,8 @@ def leapfrog(st, f: Forces, params, geom, static):
     w_bc = gsum(jnp.sum(geom.mass[:, None] * (v_new - v_free) * v_mid), static)
     w_diss = gsum(-dt * jnp.sum(f.damp * v_mid), static)
     w_hg = gsum(-dt * jnp.sum(f.hourglass * v_mid), static)
-    return Leapfrog(v_new, st.u + dt * v_new, w_bc, w_diss, w_hg)
+    w_soft = None if f.softened is None else softening_work(f.softened, v_mid, dt, static)
+    return Leapfrog(v_new, st.u + dt * v_new, w_bc, w_diss, w_hg, w_soft)
 
 
 # ---- kinematics (SPEC §2) ---------------------------------------------------
@@ -339,6 +359,36 @@ def damage_work(st, kin: Kinematics, f: Forces, con: Constitutive, geom, static,
     dJ_motion = dt * kin.J_mid * jnp.trace(kin.d, axis1=-2, axis2=-1)
     pbar = 0.5 * (st.p + con.p) + con.q
     return gsum(jnp.sum(jnp.where(changing, V0 * pbar * (dJ - dJ_motion), 0.0)), static)
+
+
+def softening_work(f_soft, v_mid, dt, static):
+    """Energy that the stress softening keeps out of the motion this step
+    (booked in the ledger's ``damage_work``; ``damage.softening = stress``).
+
+    With the stress softening a bond's force has the weight ``wf = wb (1 -
+    D)`` (``StressSoftening.force_weight``: nominal stress ``(1 - D) σ``),
+    but ``F``, ``Ḟ`` and so the energy equation keep the bond weight ``wb =
+    1 - D``: the stress power ``Σ V0 P : Ḟ`` booked into ``E`` is the work
+    against the force with weights ``wb``, of which the applied force,
+    with weights ``wf``, takes only its part out of the kinetic energy.  The
+    internal force is linear in the weights, so the difference is the force
+    of the weights ``wb - wf = wb D`` (``Forces.softened``, not applied), and
+    ``K + E`` gains ``-Δt Σ f_soft · v`` per step that no force paid for.
+    This term books ``Δt Σ_i f_soft,i · v_i`` with the mid-step velocity of
+    the leapfrog (``½ (v^{n-1/2} + v^{n+1/2})``, as the kinetic energy and
+    the hourglass work are booked), so that the sum closes; it is negative
+    while a softened zone opens (the energy equation books the effective
+    stress' work on the opening).  Measured on Panov 1-D with
+    ``cochran-banner-nonlocal`` (traction gate, stress softening, ℓ_c 1 mm,
+    overstress 0.5, 10 µs): the largest |balance error| was 2.45 % / 2.59 %
+    at 0.05 / 0.025 mm without it (+2.24 % / +2.20 % at the end), 0.225 % /
+    0.110 % with it (the impact's, before any damage; the old law's are the
+    same; +0.056 % / +0.029 % at the end; tests/test_energy_nonlocal.py).
+    The contact weights that damage changes are booked already
+    (:func:`contact_activation`).  A diagnostic:
+    nothing of the step reads it (``f_soft`` is computed only where the
+    force weight differs from the bond weight)."""
+    return gsum(dt * jnp.sum(f_soft * v_mid), static)
 
 
 def contact_activation(f: Forces, clist, D, l_touch, l_touch_new, geom, params, static):
