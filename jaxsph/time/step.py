@@ -81,8 +81,7 @@ def step(carry: Carry, params, geom, static, f_ext=None):
                                contact_dissipated=st.ledger.contact_dissipated + lf.w_diss,
                                hourglass_work=st.ledger.hourglass_work + lf.w_hg,
                                damage_work=st.ledger.damage_work if D is st.D else
-                               st.ledger.damage_work + _damage_ledger(st, kin, f, lf, con, clist, D, l_touch,
-                                                                      geom, params, static)),
+                               _damage_ledger(st, kin, f, lf, con, clist, D, l_touch, geom, params, static)),
         history=con.history,
     )
     errors = check(carry.errors, carry.step, dt, con.dt_stable, (lf.u, lf.v, con.s, con.p, con.E), static.n)
@@ -94,10 +93,11 @@ def step(carry: Carry, params, geom, static, f_ext=None):
 
 
 def _damage_ledger(st, kin, f, lf, con, clist, D, l_touch, geom, params, static):
-    """This step's ``damage_work``: :func:`damage_work` less
-    :func:`contact_activation`, plus :func:`softening_work` where the force
-    is softened."""
-    w = (damage_work(st, kin, f, con, geom, static, params.dt)
+    """The ledger's ``damage_work`` after this step: the last plus
+    :func:`damage_work`, less :func:`contact_activation`, plus
+    :func:`softening_work` where the force is softened (summed in this order,
+    so the ledger of an unsoftened run is what it was before that term)."""
+    w = (st.ledger.damage_work + damage_work(st, kin, f, con, geom, static, params.dt)
          - contact_activation(f, clist, D, st.l_touch, l_touch, geom, params, static))
     return w if lf.w_soft is None else w + lf.w_soft
 
