@@ -130,8 +130,9 @@ class Ledger(eqx.Module):
     # energy released by bond damage: the energy equation books -(p̄ + q) ΔJ, and the part of
     # ΔJ that a change of bond weights makes (not motion) is work no force did
     # (jaxsph.time.step.damage_work), less the potential that damaged bonds' contact springs gain
-    # at fixed positions as their weight D rises (jaxsph.time.step.contact_activation); 0 without
-    # a damage model
+    # at fixed positions as their weight D rises (jaxsph.time.step.contact_activation), plus the
+    # work of the force that the stress softening removed, which the energy equation books into E
+    # (jaxsph.time.step.softening_work; damage.softening = stress only); 0 without a damage model
     damage_work: jax.Array
 
 

@@ -96,7 +96,8 @@ def test_booking_leaves_the_trajectory_unchanged(runs):
     a, b = booked.sim.carry.state, ignored.sim.carry.state
     la = jax.tree_util.tree_flatten_with_path(a)[0]
     lb = dict((jax.tree_util.keystr(p), v) for p, v in jax.tree_util.tree_flatten_with_path(b)[0])
-    differ = [jax.tree_util.keystr(p) for p, v in la if np.asarray(v).tobytes() != np.asarray(lb[jax.tree_util.keystr(p)]).tobytes()]
+    differ = [jax.tree_util.keystr(p) for p, v in la
+              if np.asarray(v).tobytes() != np.asarray(lb[jax.tree_util.keystr(p)]).tobytes()]
     assert differ == [".ledger.damage_work"]
     np.testing.assert_array_equal(booked.energy[:, :5], ignored.energy[:, :5])
 

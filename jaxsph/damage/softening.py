@@ -11,7 +11,9 @@ the force:
   particle still carries its full stress), regularised in 2-D/3-D where the
   intact bonds stop spanning the space;
 - :class:`StressSoftening`: as connectivity, and the bond's force once more
-  times ``(1 - D)`` — nominal stress ``(1 - D) σ``, continuum-damage softening;
+  times ``(1 - D)`` — nominal stress ``(1 - D) σ``, continuum-damage softening
+  (``F``, ``Ḟ`` and the energy equation keep ``1 - D``: the work of the force
+  so removed is booked in the energy ledger, ``time.step.softening_work``);
 - :class:`ReferenceSoftening`: the reference correction for every bond, so
   damage scales ``F - I``, ``Ḟ`` and the force alike (a particle held by a
   few damaged bonds does not measure the crack opening as its own strain;

@@ -28,7 +28,9 @@ def energies(state, ke, pe, geom, static=None):
     = energy removed by hourglass forces; ``boundary_work`` = work done by
     boundary conditions; ``damage_work`` = energy released by bond damage
     (:func:`jaxsph.time.step.damage_work`) less what it puts into the
-    contact springs (:func:`jaxsph.time.step.contact_activation`).  With ``static`` of one shard
+    contact springs (:func:`jaxsph.time.step.contact_activation`), plus the
+    work of the force that the stress softening removed
+    (:func:`jaxsph.time.step.softening_work`).  With ``static`` of one shard
     (:mod:`jaxsph.halo`) the internal energy is summed over the shards (the
     other terms the step already summed)."""
     ie = gsum(jnp.sum((geom.V0[: state.E.shape[0]] if geom.V00 is None else geom.V00) * state.E), static)
