@@ -385,7 +385,11 @@ def softening_work(f_soft, v_mid, dt, static):
     0.110 % with it (the impact's, before any damage; the old law's are the
     same; +0.056 % / +0.029 % at the end; tests/test_energy_nonlocal.py).
     The contact weights that damage changes are booked already
-    (:func:`contact_activation`).  A diagnostic:
+    (:func:`contact_activation`).  The 2-D ring with the stress softening
+    (which stops on the CFL check near 3 µs at Δt/4): 17.9 % → 0.47 % at
+    Δt/4; at the default Δt 7.5 % → 5.0 % by 14.6 µs, a rest that falls
+    with Δt (3.4 / 1.4 / 0.47 % at 2.75 µs at Δt, Δt/2, Δt/4), the
+    integration's error in its crushed particles.  A diagnostic:
     nothing of the step reads it (``f_soft`` is computed only where the
     force weight differs from the bond weight)."""
     return gsum(dt * jnp.sum(f_soft * v_mid), static)
