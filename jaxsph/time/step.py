@@ -383,7 +383,9 @@ def softening_work(f_soft, v_mid, dt, static):
     overstress 0.5, 10 µs): the largest |balance error| was 2.45 % / 2.59 %
     at 0.05 / 0.025 mm without it (+2.24 % / +2.20 % at the end), 0.225 % /
     0.110 % with it (the impact's, before any damage; the old law's are the
-    same; +0.056 % / +0.029 % at the end; tests/test_energy_nonlocal.py).
+    same; +0.056 % / +0.029 % at the end; across the spall, 3 µs to the
+    end, +0.078 % at 0.05 mm and +0.039 % at Δt/2: the integration's error;
+    tests/test_energy_nonlocal.py).
     The contact weights that damage changes are booked already
     (:func:`contact_activation`).  The 2-D ring with the stress softening
     (which stops on the CFL check near 3 µs at Δt/4): 17.9 % → 0.47 % at
@@ -391,7 +393,9 @@ def softening_work(f_soft, v_mid, dt, static):
     with Δt (3.4 / 1.4 / 0.47 % at 2.75 µs at Δt, Δt/2, Δt/4), the
     integration's error in its crushed particles.  A diagnostic:
     nothing of the step reads it (``f_soft`` is computed only where the
-    force weight differs from the bond weight)."""
+    force weight differs from the bond weight: one more internal-force sum
+    per step, about +15 % wall time per step of the 1-D Panov run, measured
+    on a shared 2-core CPU)."""
     return gsum(dt * jnp.sum(f_soft * v_mid), static)
 
 
