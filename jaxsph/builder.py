@@ -14,73 +14,27 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
-import functools
 import math
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .boundaries.contact import Contact
-from .damage.area import normalised_area
+from .config import ConfigError
 from .damage.base import AbstractDamage, NoDamage
-from .precision import require_float64
+from .materials.point import MaterialPoint
+from .precision import require_float64, setup_jit
 from .solvers import tlsph as _tl
 from .sph import bonds as _bonds
 from .sph import ghosts as _ghosts
 from .sph.kernels import make_kernel
-from .state import Geometry, Ledger, Params, State, Static
+from .sph.neighbours import build_contact_list_setup
+from .state import Carry, Geometry, Ledger, Params, State, Static
 from .time.checks import Errors
-from .time.step import Carry
 
 __all__ = ["Body", "Gauge", "Numerics", "Simulation", "assemble", "lattice_block", "reference_wave_speed"]
-
-_ROW_CHUNK = 1 << 21  # bond slots per chunk of the set-up loops
-
-
-# primitives that XLA:CPU may evaluate by approximations emitted into the
-# program, whose rounding can depend on the optimisation level (measured: the
-# Gaussian kernel's exp in 2-D/3-D; `pow` is not one of them: it is a call of
-# the C library's pow, the same function at any level)
-_APPROXIMATED = frozenset({
-    "exp", "exp2", "expm1", "log", "log1p", "tanh", "logistic", "erf", "erfc", "erf_inv", "sin", "cos", "tan",
-    "asin", "acos", "atan", "atan2", "sinh", "cosh", "asinh", "acosh", "atanh", "cbrt", "rsqrt", "lgamma", "digamma",
-    "igamma", "igammac", "random_gamma_grad", "bessel_i0e", "bessel_i1e", "polygamma", "zeta"})
-
-
-def _approximates(jaxpr) -> bool:
-    """Whether ``jaxpr`` (or a jaxpr inside it) uses an :data:`_APPROXIMATED` primitive."""
-    from jax.extend.core import jaxprs_in_params
-
-    return any(e.primitive.name in _APPROXIMATED or any(_approximates(j) for j in jaxprs_in_params(e.params))
-               for e in jaxpr.eqns)
-
-
-def _setup_jit(fun=None, *, static_argnums=()):
-    """``fun`` as one program compiled at LLVM optimisation level 0: a stage
-    of the set-up with the bytes of its op-by-op evaluation.
-
-    Op by op, each operation of a stage compiled its own small program
-    (~30 ms each); one program per stage compiles once.  At the default
-    level LLVM contracts a multiply and an add of a fused loop into one FMA,
-    which rounds once: other bytes than op by op (measured); at level 0 it
-    does not.  A stage that uses a transcendental function (:data:`_APPROXIMATED`:
-    the Gaussian kernel's or JWL's ``exp``, ...) still runs op by op
-    (``tests/test_setup_stages.py``)."""
-    if fun is None:
-        return functools.partial(_setup_jit, static_argnums=static_argnums)
-    jitted = jax.jit(fun, static_argnums=static_argnums, compiler_options={"xla_backend_optimization_level": 0})
-    approximates = {}  # traced jaxpr -> whether it approximates (the trace is cached by jax)
-
-    @functools.wraps(fun)
-    def call(*args):
-        jaxpr = jitted.trace(*args).jaxpr
-        if jaxpr not in approximates:
-            approximates[jaxpr] = _approximates(jaxpr.jaxpr)
-        return fun(*args) if approximates[jaxpr] else jitted(*args)
-
-    return call
-
 
 @dataclasses.dataclass
 class Body:
@@ -218,8 +172,8 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     # host-side conversion, then one transfer (jnp.asarray(a, dtype) compiles a convert per shape)
     f = lambda a: _device(a, dtype)  # noqa: E731
     i32 = lambda a: _device(a, np.int32)  # noqa: E731
-    bond = _bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
-                          strength_scatter, scatter_seed, jnp.dtype(dtype))
+    bond = _bonds.bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
+                                 strength_scatter, scatter_seed, jnp.dtype(dtype))
     bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
     gidx, gw = _gauge_arrays(gauges)
     sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
@@ -262,8 +216,6 @@ def _thin_body(bodies, dim, planes):
     """A :class:`~jaxsph.config.ConfigError` naming a body that is one
     particle thick along an axis with no symmetry plane (its particles
     cannot have bonds across that axis), or ``None``."""
-    from .config import ConfigError
-
     mirrored = {p.axis for p in planes}
     for b in bodies:
         for a in range(dim):
@@ -303,8 +255,6 @@ def _body_slices(bodies):
 
 def _reference_moduli(mat):
     """``(K, G)`` of ``mat`` at its reference state (Mbar)."""
-    from .materials.point import MaterialPoint
-
     # the reference state, with the initial history (e.g. T0) a model may read
     # (built on the host: 0 and J = 0 + 1 = 1, exactly, without a compiled program each)
     dt_ = jnp.asarray(mat.rho0).dtype
@@ -314,7 +264,7 @@ def _reference_moduli(mat):
     return float(K), float(G)
 
 
-@_setup_jit
+@setup_jit
 def _moduli_at(eos, strength, pt):
     """The EOS's reference bulk modulus and the shear modulus at ``pt`` in one program."""
     return eos.reference_bulk_modulus(), strength.shear_modulus(pt)
@@ -344,89 +294,13 @@ def _moduli_and_time_step(bodies, materials, body, ghosts, spacing, cfl, dt, out
     return K_c, rho_c, np.sqrt(K_c / rho_c), dt
 
 
-def _bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, scatter, seed, dtype):
-    """Reference kernel gradients and values, Swegle and normalised areas, the
-    damage region and the per-bond strength multiplier (numpy in ``dtype``,
-    computed in float64 in row chunks: no ``[N, K, d]`` float64 temporaries)."""
-    he = np.concatenate([h, h[ghosts.src]])
-    V0 = se**dim
-    region = np.ones(n, bool) if damage_region is None else np.asarray(damage_region, bool)
-    region_e = np.concatenate([region, region[ghosts.src]])
-    K = table.K
-    out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), dtype)
-           for k in ("grad0", "w0", "area0", "area_norm", "damage_region")}
-    step = max(1, _ROW_CHUNK // max(K, 1))
-    put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
-
-    def start(rows):  # the chunk's compiled call, dispatched (it runs while the host finishes the last one)
-        nbr = table.nbr[rows]
-        hij = 0.5 * (h[rows, None] + he[nbr])
-        dXij = -table.dX[rows]  # X_i - X_j
-        rij = _bonds.norm_last(table.dX[rows])
-        return _kernel_values(kern, kernel, dim, put(dXij), put(hij), put(rij), put(se[rows, None]), put(se[nbr]))
-
-    def finish(rows, res):
-        nbr, mask = table.nbr[rows], table.mask[rows]
-        g, w, area_norm = (np.asarray(a) for a in res)
-        g = np.where(mask[..., None], g, 0.0)
-        out["grad0"][rows] = g
-        out["w0"][rows] = np.where(mask, w, 0.0)
-        out["area0"][rows] = V0[rows, None] * V0[nbr] * _bonds.norm_last(g)
-        out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
-        out["damage_region"][rows] = region[rows, None] & region_e[nbr] & mask  # (0/1 in dtype)
-
-    _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
-    out["strength_scale"] = _strength_scale(table, n, scatter, seed, dtype).astype(dtype, copy=False)
-    return out
-
-
-def _pipelined(chunks, start, finish):
-    """``finish(c, start(c))`` for each chunk ``c`` in order, each chunk's
-    ``start`` (a dispatched compiled call) issued before the last chunk's
-    ``finish`` (host work): the two overlap on two cores."""
-    pending = None
-    for c in chunks:
-        res = start(c)
-        if pending is not None:
-            finish(*pending)
-        pending = (c, res)
-    if pending is not None:
-        finish(*pending)
-
-
-@_setup_jit(static_argnums=(0, 1, 2))
-def _kernel_values(kern, kernel, dim, dXij, hij, rij, spacing_i, spacing_j):
-    """Kernel gradients ``∇W(X_i - X_j, h_ij)``, values ``W(|X_i - X_j|, h_ij)``
-    and normalised areas of a chunk of bonds in one compiled call (op by op,
-    each of their ~17 operations compiled its own program)."""
-    return (kern.grad(dXij, hij), kern.w(jnp.linalg.norm(dXij, axis=-1), hij),
-            normalised_area(rij, hij, spacing_i, spacing_j, dim, kernel))
-
-
-def _strength_scale(table, n, scatter, seed, dtype=np.float64):
-    """Seeded per-bond multiplier of the spall strength (1 without scatter),
-    the same on both copies of a bond."""
-    if scatter <= 0:
-        return np.ones(table.mask.shape, dtype)
-    rng = np.random.default_rng(seed)
-    raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
-    # one value per bond: the copy in the lower (row, slot) position wins
-    pr, ps = table.partner_row, table.partner_slot
-    rows = np.arange(n)[:, None] * np.ones_like(ps)
-    first = (rows < pr) | ((rows == pr) & (np.arange(ps.shape[1])[None, :] <= ps))
-    strength_scale = np.where(first, raw, raw[pr, ps])
-    return np.where(table.mask, strength_scale, 1.0)
-
-
 def _initial_contact_list(X, ghosts, se, nbr, mask, static, dtype, capacity):
     """:func:`jaxsph.time.step.initial_contact_list` at ``u = 0``, built on the
     host (:func:`jaxsph.sph.neighbours.build_contact_list_setup`: the same
     list, the capacity from its exact occupancy ``capacity(max_count)``).
     The extended positions and the search radius are the op-by-op ones of
     :func:`~jaxsph.sph.ghosts.extended_positions` and
-    :func:`~jaxsph.time.step.contact_search_radius` in ``dtype``."""
-    from .sph.neighbours import build_contact_list_setup
-
+    :func:`~jaxsph.boundaries.contact.contact_search_radius` in ``dtype``."""
     dt_ = np.dtype(dtype)
     x = X.astype(dt_) + np.zeros((), dt_)  # geom.X + state.u (u = 0: as the sum, -0 included)
     if ghosts.n:
@@ -444,7 +318,7 @@ def _reference_correction(geom, correction, dtype):
     n, K, d = geom.grad0.shape
     L0 = np.empty((n, d, d), dtype)
     gt0 = np.empty((n, K, d), dtype)
-    step = max(1, _ROW_CHUNK // max(K, 1))
+    step = max(1, _bonds.ROW_CHUNK // max(K, 1))
     # host views of the device arrays (slicing a device array compiles a program per shape)
     V0, nbr, dX, grad0, mask = (np.asarray(a) for a in (geom.V0, geom.nbr, geom.dX, geom.grad0, geom.mask))
     put = jax.device_put
@@ -460,7 +334,7 @@ def _reference_correction(geom, correction, dtype):
         L0[rows] = np.asarray(L)
         gt0[rows] = _matvec_np(L0[rows], grad0[rows])  # L g on the host (the same products and sums)
 
-    _pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
+    _bonds.pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
     return {"L0": jax.device_put(L0), "gt0": jax.device_put(gt0)}
 
 
@@ -475,21 +349,17 @@ def _matvec_np(L, g):
     return out
 
 
-@_setup_jit(static_argnums=(0,))
+@setup_jit(static_argnums=(0,))
 def _correction_rows(correction, M, grad0):
     """``L = M⁻¹`` of a chunk of rows (:func:`_corrected_rows` without ``L g``)."""
-    from types import SimpleNamespace
-
     part = SimpleNamespace(grad0=grad0)
     return _tl.correction_from_moments(M) if correction else _tl.correction_matrix(part, None, False)
 
 
-@_setup_jit(static_argnums=(0,))
+@setup_jit(static_argnums=(0,))
 def _corrected_rows(correction, M, grad0):
     """``L = M⁻¹`` (:func:`~jaxsph.solvers.tlsph.correction_from_moments`;
     the identity without ``correction``) and ``L g`` of a chunk of rows."""
-    from types import SimpleNamespace
-
     part = SimpleNamespace(grad0=grad0)
     L = _tl.correction_from_moments(M) if correction else _tl.correction_matrix(part, None, False)
     return L, _tl.corrected_gradient(part, L)
@@ -552,7 +422,7 @@ def _initial_state(bodies, slices, materials, n, dim, K, dtype):
     return state, v0
 
 
-@_setup_jit
+@setup_jit
 def _initial_energy_pressure(eos, one):
     """The initial internal energy ``E0`` of ``eos`` at ``J = one`` and the
     pressure that goes with it, in one compiled call (op by op, each of the

@@ -58,16 +58,21 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from . import halo
+from .boundaries.contact import contact_search_radius
+from .config import ConfigError
+from .output.gauges import gauge_values
+from .state import EXT_FIELDS as _EXT_FIELDS
+from .state import ROW_FIELDS as _ROW_FIELDS
+from .time import driver
+from .time.scan import energies, momentum
+from .time.step import initial_contact_list, step
 
 __all__ = ["Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices",
            "default_halos"]
-
-# Geometry fields indexed by real particle (leading axis N)
-_ROW_FIELDS = ("X", "mass", "nbr", "mask", "partner_row", "partner_slot", "nbr_sign", "dX", "grad0", "w0", "area0",
-               "area_norm", "damage_region", "strength_scale", "L0", "gt0", "bc_mask", "bc_value", "F0", "u_ref", "V00")
-# Geometry fields indexed by extended particle (leading axis N + G)
-_EXT_FIELDS = ("spacing", "V0", "K_c", "rho_c", "c_c", "body_e")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,8 +125,6 @@ def _devices(devices):
     if isinstance(devices, int):
         avail = jax.devices()
         if devices > len(avail):
-            from .config import ConfigError
-
             raise ConfigError(f"devices = {devices}, but JAX sees {len(avail)} device(s) ({avail[0].platform}); on CPU "
                               f"start with XLA_FLAGS=--xla_force_host_platform_device_count={devices} "
                               f"(the CLI's --devices does this)")
@@ -175,8 +178,6 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     ``sim.meta["halo"]`` its :class:`~jaxsph.halo.HaloPlan`); ``"gspmd"``
     (the default with ``contact="replicated"``): the SPMD partitioner places
     the communication."""
-    from .time.step import initial_contact_list
-
     if sim.geom.F0 is not None or float(sim.meta.get("reference_update", 0.0) or 0.0) > 0:
         raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
     if contact not in ("rows", "replicated"):
@@ -206,8 +207,6 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     ext_map = np.concatenate([inv, npad + np.arange(G)])
     g = sim.geom
     K = g.nbr.shape[1]
-    from .time.step import contact_search_radius
-
     r_search = float(contact_search_radius(g, sim.static)[0])
     last = perm[-1] if n else 0  # template row for the padding (a particle of the last body)
 
@@ -288,8 +287,6 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     meta["partition"] = part
     meta["mesh"] = mesh
     if halos == "explicit":
-        from . import halo
-
         plan = halo.build(geom, static, part)
         meta["halo"] = dataclasses.replace(plan, geom=jax.device_put(
             plan.geom, NamedSharding(mesh, PartitionSpec("p"))))
@@ -352,12 +349,6 @@ def _constrain(carry, npad, mesh, contact):
 @eqx.filter_jit
 def _advance(carry, params, geom, static, n_outer: int, n_inner: int, mesh, npad: int, contact: str,
              gauges_only: bool = False, checkpoint: bool = False):
-    from jax import lax
-
-    from .output.gauges import gauge_values
-    from .time.scan import energies, momentum
-    from .time.step import step
-
     def inner(c, _):
         c, out = step(_constrain(c, npad, mesh, contact), params, geom, static)
         return _constrain(c, npad, mesh, contact), out
@@ -387,8 +378,6 @@ def advance_for(sim):
     the driver (``driver.run(..., advance=advance_for(sim))``)."""
     part, mesh = sim.meta["partition"], sim.meta["mesh"]
     if part.halos == "explicit":
-        from . import halo
-
         plan = sim.meta["halo"]
 
         def adv_x(carry, params, geom, static, n_outer, n_inner, **kw):
@@ -427,8 +416,6 @@ def unshard(sim, original):
     """``original`` (the unsharded simulation it was made from) with the
     state of the sharded ``sim``, in the original order (host arrays).  The
     contact list is rebuilt in the original order."""
-    from .time.step import initial_contact_list
-
     part = sim.meta["partition"]
     c = unshard_carry(sim.carry, part)
     clist = initial_contact_list(c.state, original.geom, original.static,
@@ -464,8 +451,6 @@ def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", orde
     :func:`default_halos`), run, and the :class:`~jaxsph.time.driver.Result`
     with ``res.sim`` in the original order (:func:`unshard`).  ``writer``
     and ``checkpoint`` see the original order too."""
-    from .time import driver
-
     original = sim
     if start is not None:
         sim = dataclasses.replace(sim, carry=start[0])

@@ -27,8 +27,10 @@ from .boundaries.contact import Contact
 from .damage.base import AbstractDamage
 from .materials.material import Material
 from .solvers.tlsph import Hourglass
+from .sph.linalg import det
+from .time.checks import Errors
 
-__all__ = ["Params", "Geometry", "Static", "State", "Ledger"]
+__all__ = ["Params", "Geometry", "Static", "State", "Ledger", "Carry", "ROW_FIELDS", "EXT_FIELDS"]
 
 
 class Params(eqx.Module):
@@ -97,6 +99,13 @@ class Geometry(eqx.Module):
     halo: object = None
 
 
+# Geometry fields indexed by real particle (leading axis N)
+ROW_FIELDS = ("X", "mass", "nbr", "mask", "partner_row", "partner_slot", "nbr_sign", "dX", "grad0", "w0", "area0",
+              "area_norm", "damage_region", "strength_scale", "L0", "gt0", "bc_mask", "bc_value", "F0", "u_ref", "V00")
+# Geometry fields indexed by extended particle (leading axis N + G)
+EXT_FIELDS = ("spacing", "V0", "K_c", "rho_c", "c_c", "body_e")
+
+
 class Static(eqx.Module):
     """Hashable, compile-time configuration: counts, dimension, capacities,
     numerical flags (changing them recompiles).  Model choices are not here:
@@ -158,8 +167,6 @@ class State(eqx.Module):
 
     @property
     def J(self):
-        from .sph.linalg import det
-
         return det(self.F)
 
     def cauchy(self, with_q: bool = True):
@@ -167,3 +174,13 @@ class State(eqx.Module):
         d = self.s.shape[-1]
         pq = self.p + (self.q if with_q else 0.0)
         return self.s - pq[:, None, None] * jnp.eye(d, dtype=self.s.dtype)
+
+
+class Carry(eqx.Module):
+    """What the scan carries: the state, the contact list, the first
+    violation and the step counter."""
+
+    state: object
+    clist: object
+    errors: Errors
+    step: jax.Array  # int32 step counter

@@ -1,4 +1,4 @@
-"""The set-up's compiled stages (``builder._setup_jit``: one program per
+"""The set-up's compiled stages (``precision.setup_jit``: one program per
 stage instead of one per operation) give the bytes of their op-by-op
 evaluation: kernel gradients, values and normalised areas for every kernel
 and dimension, the reference correction, the EOS's initial state and the
@@ -12,11 +12,12 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jaxsph import api, builder  # noqa: E402
+from jaxsph import api, builder, precision  # noqa: E402
 from jaxsph.damage.area import normalised_area  # noqa: E402
 from jaxsph.materials import LIBRARY, make_material  # noqa: E402
 from jaxsph.materials.point import MaterialPoint  # noqa: E402
 from jaxsph.solvers import tlsph  # noqa: E402
+from jaxsph.sph import bonds  # noqa: E402
 from jaxsph.sph.kernels import KERNELS, make_kernel  # noqa: E402
 
 
@@ -39,7 +40,7 @@ def test_kernel_values_are_the_op_by_op_bytes(name, dim):
     rij = np.linalg.norm(dX, axis=-1)
     put = jax.device_put
     args = [put(a) for a in (dX, hij, rij, sp[:n, None], sp[nbr])]
-    g, w, area = builder._kernel_values(kern, name, dim, *args)
+    g, w, area = bonds.kernel_values(kern, name, dim, *args)
     assert _same(g, kern.grad(args[0], args[1]))
     assert _same(w, kern.w(jnp.linalg.norm(args[0], axis=-1), args[1]))
     assert _same(area, normalised_area(args[2], args[1], args[3], args[4], dim, name))
@@ -89,6 +90,6 @@ def test_only_stages_with_transcendentals_run_op_by_op():
     """The polynomial kernels' stage is one program; the Gaussian's (``exp``) runs op by op."""
     a = [np.ones((5, 4, 2)), np.ones((5, 4)), np.ones((5, 4)), np.ones((5, 1)), np.ones((5, 4))]
     for name, expected in (("cubic", False), ("wendland", False), ("gaussian", True)):
-        jaxpr = jax.make_jaxpr(builder._kernel_values.__wrapped__, static_argnums=(0, 1, 2))(
+        jaxpr = jax.make_jaxpr(bonds.kernel_values.__wrapped__, static_argnums=(0, 1, 2))(
             make_kernel(name, 2), name, 2, *a)
-        assert builder._approximates(jaxpr.jaxpr) == expected, name
+        assert precision._approximates(jaxpr.jaxpr) == expected, name

@@ -30,7 +30,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-__all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values"]
+__all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values", "contact_weights", "contact_needed",
+           "contact_search_radius"]
 
 
 class Contact(eqx.Module):
@@ -129,3 +130,21 @@ def contact_force(x_ext, v_ext, clist, active, geom, contact: Contact, dim: int,
     return f_spring, f_damp, potential
 
 
+def contact_weights(clist, br, D, geom, params):
+    """``[N, C]`` contact weight of each listed pair (``active_pairs``): 1
+    across no bond or a broken one, ``D`` across a damaged bond where the
+    damage model weights contact by it, 0 across an intact one."""
+    return active_pairs(clist, br | ~geom.mask, D if params.damage.contact_damage else None)
+
+
+def contact_needed(active, D, geom):
+    """Whether the contact pass must run: some listed pair has weight, or some
+    bond is damaged (its pair's potential at full weight is then needed by
+    :func:`jaxsph.time.step.contact_activation` even before its weight is above 0)."""
+    return jnp.any(active > 0) | jnp.any(geom.mask & (D > 0))
+
+
+def contact_search_radius(geom, static):
+    lmax = jnp.max(geom.spacing)
+    skin = static.contact_skin * lmax
+    return lmax + skin, skin

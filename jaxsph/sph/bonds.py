@@ -13,6 +13,9 @@ arrays ``[real (N) ; ghosts (G)]``.  Reflections are involutions, so the
 partner copy of bond ``(i, e=(s, R))`` is bond ``(s, (i, R))`` — the
 ``partner_row/partner_slot`` arrays let both copies of a bond share state
 (damage), ghosts included.
+
+:func:`bond_geometry` computes the bonds' reference kernel gradients, values
+and areas (the builder's and :mod:`jaxsph.sph.rereference`'s).
 """
 
 from __future__ import annotations
@@ -20,14 +23,19 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..damage.area import normalised_area
+from ..precision import setup_jit
 from .ghosts import GhostSet, no_ghosts
 
-__all__ = ["BondTable", "build_bonds", "brute_force_bonds"]
+__all__ = ["BondTable", "build_bonds", "brute_force_bonds", "bond_geometry", "kernel_values", "pipelined"]
 
 _CHUNK = 1 << 22  # bonds (or bond slots) per chunk of the set-up loops
+ROW_CHUNK = 1 << 21  # bond slots per chunk of the set-up loops of the bond geometry (and the builder's)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,3 +310,77 @@ def brute_force_bonds(X, h, body, kappa, ghosts: GhostSet | None = None):
             if i != j and be[i] == be[j] and np.linalg.norm(Xe[j] - X[i]) < kappa * 0.5 * (h[i] + he[j]):
                 out.add((i, j))
     return out
+
+
+def bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, scatter, seed, dtype):
+    """Reference kernel gradients and values, Swegle and normalised areas, the
+    damage region and the per-bond strength multiplier (numpy in ``dtype``,
+    computed in float64 in row chunks: no ``[N, K, d]`` float64 temporaries)."""
+    he = np.concatenate([h, h[ghosts.src]])
+    V0 = se**dim
+    region = np.ones(n, bool) if damage_region is None else np.asarray(damage_region, bool)
+    region_e = np.concatenate([region, region[ghosts.src]])
+    K = table.K
+    out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), dtype)
+           for k in ("grad0", "w0", "area0", "area_norm", "damage_region")}
+    step = max(1, ROW_CHUNK // max(K, 1))
+    put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
+
+    def start(rows):  # the chunk's compiled call, dispatched (it runs while the host finishes the last one)
+        nbr = table.nbr[rows]
+        hij = 0.5 * (h[rows, None] + he[nbr])
+        dXij = -table.dX[rows]  # X_i - X_j
+        rij = norm_last(table.dX[rows])
+        return kernel_values(kern, kernel, dim, put(dXij), put(hij), put(rij), put(se[rows, None]), put(se[nbr]))
+
+    def finish(rows, res):
+        nbr, mask = table.nbr[rows], table.mask[rows]
+        g, w, area_norm = (np.asarray(a) for a in res)
+        g = np.where(mask[..., None], g, 0.0)
+        out["grad0"][rows] = g
+        out["w0"][rows] = np.where(mask, w, 0.0)
+        out["area0"][rows] = V0[rows, None] * V0[nbr] * norm_last(g)
+        out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
+        out["damage_region"][rows] = region[rows, None] & region_e[nbr] & mask  # (0/1 in dtype)
+
+    pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
+    out["strength_scale"] = _strength_scale(table, n, scatter, seed, dtype).astype(dtype, copy=False)
+    return out
+
+
+def pipelined(chunks, start, finish):
+    """``finish(c, start(c))`` for each chunk ``c`` in order, each chunk's
+    ``start`` (a dispatched compiled call) issued before the last chunk's
+    ``finish`` (host work): the two overlap on two cores."""
+    pending = None
+    for c in chunks:
+        res = start(c)
+        if pending is not None:
+            finish(*pending)
+        pending = (c, res)
+    if pending is not None:
+        finish(*pending)
+
+
+@setup_jit(static_argnums=(0, 1, 2))
+def kernel_values(kern, kernel, dim, dXij, hij, rij, spacing_i, spacing_j):
+    """Kernel gradients ``∇W(X_i - X_j, h_ij)``, values ``W(|X_i - X_j|, h_ij)``
+    and normalised areas of a chunk of bonds in one compiled call (op by op,
+    each of their ~17 operations compiled its own program)."""
+    return (kern.grad(dXij, hij), kern.w(jnp.linalg.norm(dXij, axis=-1), hij),
+            normalised_area(rij, hij, spacing_i, spacing_j, dim, kernel))
+
+
+def _strength_scale(table, n, scatter, seed, dtype=np.float64):
+    """Seeded per-bond multiplier of the spall strength (1 without scatter),
+    the same on both copies of a bond."""
+    if scatter <= 0:
+        return np.ones(table.mask.shape, dtype)
+    rng = np.random.default_rng(seed)
+    raw = np.clip(1.0 + scatter * rng.standard_normal(table.mask.shape), 0.5, 1.5)
+    # one value per bond: the copy in the lower (row, slot) position wins
+    pr, ps = table.partner_row, table.partner_slot
+    rows = np.arange(n)[:, None] * np.ones_like(ps)
+    first = (rows < pr) | ((rows == pr) & (np.arange(ps.shape[1])[None, :] <= ps))
+    strength_scale = np.where(first, raw, raw[pr, ps])
+    return np.where(table.mask, strength_scale, 1.0)

@@ -38,6 +38,9 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from ..damage.base import NoDamage
+from ..solvers import tlsph as _tl
+from ..time.step import initial_contact_list
 from . import bonds as _bonds
 from . import ghosts as _ghosts
 from .kernels import make_kernel
@@ -61,11 +64,6 @@ def needs_update(sim, carry, threshold: float) -> bool:
 def rereference(sim, carry):
     """``(sim, carry)`` with the current configuration of ``carry`` as the new
     reference (module docstring).  The contact list is rebuilt."""
-    from ..builder import _bond_geometry
-    from ..damage.base import NoDamage
-    from ..solvers import tlsph as _tl
-    from ..time.step import initial_contact_list
-
     if not isinstance(sim.params.damage, NoDamage):
         raise ValueError("updating the reference configuration re-makes the bonds: no fracture model may run with it")
     g, st, static = sim.geom, carry.state, sim.static
@@ -83,8 +81,8 @@ def rereference(sim, carry):
     planes = tuple(meta.get("symmetry_planes", ()))
     ghosts = _ghosts.make_ghosts(x, planes, band=kern.kappa * h.max() * 1.0001) if planes else _ghosts.no_ghosts(dim)
     table = _bonds.build_bonds(x, h, body, kern.kappa, ghosts)
-    bond = _bond_geometry(table, x, h, np.concatenate([spacing, spacing[ghosts.src]]), ghosts, kern, meta["kernel"],
-                          dim, n, None, 0.0, 0, np.float64)
+    bond = _bonds.bond_geometry(table, x, h, np.concatenate([spacing, spacing[ghosts.src]]), ghosts, kern, meta["kernel"],
+                                 dim, n, None, 0.0, 0, np.float64)
     # padded to capacities that only grow (bond slots, ghosts), so that most updates do not recompile
     K = max(int(meta.get("reference_update_K", 0)), 8 * math.ceil(1.2 * table.K / 8))
     G = max(int(meta.get("reference_update_G", 0)), 128 * math.ceil(1.25 * ghosts.n / 128)) if planes else 0

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..allocator import keep_heap
-from ..halo import gsum
+from ..collectives import gsum
 from ..output.gauges import gauge_values
 from .step import Carry, step
 

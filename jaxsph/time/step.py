@@ -21,16 +21,16 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import lax
 
 from ..boundaries import contact as _contact
+from ..boundaries.contact import contact_needed, contact_search_radius, contact_weights
 from ..boundaries.walls import wall_force
-from ..halo import contact_forces as _halo_contact_forces
+from ..collectives import contact_forces as _halo_contact_forces
+from ..collectives import global_errors, gsum
 from ..damage.base import broken
-from ..halo import global_errors, gsum
 from ..materials.eos.base import eos_bulk_modulus
 from ..materials.material import body_material, per_body
 from ..materials.plasticity import radial_return
@@ -40,19 +40,10 @@ from ..solvers import tlsph
 from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
 from ..sph.linalg import det, deviator, inv, von_mises
-from .checks import Errors, check
+from ..state import Carry
+from .checks import check
 
 __all__ = ["Carry", "step", "forces", "leapfrog", "kinematics", "constitutive", "initial_contact_list"]
-
-
-class Carry(eqx.Module):
-    """What the scan carries: the state, the contact list, the first
-    violation and the step counter."""
-
-    state: object
-    clist: object
-    errors: Errors
-    step: jax.Array  # int32 step counter
 
 
 def step(carry: Carry, params, geom, static, f_ext=None):
@@ -148,13 +139,6 @@ def forces(st, bw, clist, params, geom, static):
     return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0, active, pair_pe), clist
 
 
-def contact_weights(clist, br, D, geom, params):
-    """``[N, C]`` contact weight of each listed pair (``active_pairs``): 1
-    across no bond or a broken one, ``D`` across a damaged bond where the
-    damage model weights contact by it, 0 across an intact one."""
-    return _contact.active_pairs(clist, br | ~geom.mask, D if params.damage.contact_damage else None)
-
-
 def _contact_forces(st, xe, clist, active, params, geom, dim):
     """Particle contact (theory §6) where some listed pair is active or some
     bond is damaged; exactly zero force and potential otherwise (every
@@ -170,13 +154,6 @@ def _contact_forces(st, xe, clist, active, params, geom, dim):
         z = jnp.zeros_like(st.u)
         return z, z, jnp.zeros((), st.u.dtype), jnp.zeros(clist.idx.shape, st.u.dtype)
     return lax.cond(contact_needed(active, st.D, geom), on, off, None)
-
-
-def contact_needed(active, D, geom):
-    """Whether the contact pass must run: some listed pair has weight, or some
-    bond is damaged (its pair's potential at full weight is then needed by
-    :func:`contact_activation` even before its weight is above 0)."""
-    return jnp.any(active > 0) | jnp.any(geom.mask & (D > 0))
 
 
 def _rebuilt_contact_list(xe, clist, geom, static):
@@ -382,12 +359,6 @@ def _material_moduli(params, static, state, J, mat=None):
         G = mat.strength.shear_modulus(pt)
         return K, G, jnp.broadcast_to(mat.rho0, J_.shape)
     return per_body(static, f, J, state.E, state.p, state.eps_p, *(state.history[k] for k in names), mat=mat)
-
-
-def contact_search_radius(geom, static):
-    lmax = jnp.max(geom.spacing)
-    skin = static.contact_skin * lmax
-    return lmax + skin, skin
 
 
 def initial_contact_list(state, geom, static, capacity=None):
