@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import math
 
+import jax.numpy as jnp
+
 from . import damage as dmg
 from .boundaries.contact import Contact
+from .config import Key, resolve
+from .precision import require_float64
 from .solvers.tlsph import Hourglass
 
 __all__ = ["DAMAGE_LAWS", "TRACTIONS", "GATES", "AREAS", "BREAKS", "SOFTENINGS", "make_damage", "make_contact",
-           "make_hourglass", "damage_from", "NONLOCAL_TRACTION"]
+           "make_hourglass", "damage_from", "NONLOCAL_TRACTION", "DAMAGE_SCHEMA"]
 
 # damage.model
 DAMAGE_LAWS = {
@@ -55,6 +59,49 @@ SOFTENINGS = {"connectivity": lambda r, f: dmg.Connectivity(), "stress": lambda 
 # damage.volume (an option of the cochran-banner law)
 VOLUMES = ("bond", "particles")
 
+# the config section of the fracture model (re-exported by jaxsph.problems.common), its choices the tables above
+DAMAGE_SCHEMA = {
+    "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage)", choices=tuple(DAMAGE_LAWS), kind=str),
+    "damage.spall_strength": Key(1.2, "GPa", "stress", "spall strength Σ: a bond is flagged when its traction exceeds it",
+                                 positive=True),
+    "damage.d_crit": Key(0.007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner)", positive=True),
+    "damage.steps_to_failure": Key(20.0, "", "dimensionless", "linear law: steps from flag to failure", positive=True),
+    "damage.initiation": Key("normal", doc="bond traction: n·σ·n (normal), |σn| sign(σn·n) (thesis) or the mean stress -p of each end (mean)",
+                             choices=tuple(TRACTIONS), kind=str),
+    "damage.area": Key("normalised", doc="normalising area of D_CB = dV/A: dimension-consistent (normalised), "
+                       "Swegle |A_ij| (interaction, thesis) or damage.constant_area", choices=tuple(AREAS), kind=str),
+    "damage.constant_area": Key(1.0, "cm^2", "area", "area for damage.area = constant", positive=True),
+    "damage.break": Key("none", doc="bond-break criterion", choices=tuple(BREAKS), kind=str),
+    "damage.theta": Key(180.0, "", "dimensionless", "angular criterion: full cone angle θ_D (degrees)", positive=True),
+    "damage.volume": Key("bond", doc="cochran-banner law: void volume rate from the bond's opening (bond) or the "
+                         "particles' tr d (particles, the thesis' dV)", choices=VOLUMES, kind=str),
+    "damage.growth": Key("flag", doc="damage grows on a flagged bond (flag: the flag is history, thesis) or only while "
+                         "its traction exceeds Σ now (traction: release from a nearby crack arrests it)",
+                         choices=tuple(GATES), kind=str),
+    "damage.softening": Key("connectivity", doc="what damage does to a bond's force: connectivity (weight 1 - D in "
+                            "every sum; a uniformly damaged particle still carries its full stress) or stress (the "
+                            "force once more times 1 - D: nominal stress (1 - D) σ, continuum-damage softening) or reference (the "
+                            "reference correction: damage scales F - I, Ḟ and the force, no renormalisation)",
+                            choices=tuple(SOFTENINGS), kind=str),
+    "damage.smooth": Key(False, doc="differentiable mode: smooth flag, power and contact switch-on (calibration)",
+                         kind=bool),
+    "damage.width": Key(0.02, "", "dimensionless", "relative width of the differentiable mode: flag over ±width·Σ, "
+                        "power offset 1e-3·width, contact switch-on over width·ℓ", positive=True),
+    "damage.scatter": Key(0.0, "", "dimensionless", "relative scatter of a seeded per-bond multiplier of Σ (flaws)",
+                          nonnegative=True),
+    "damage.seed": Key(0, doc="seed of the per-bond Σ scatter", kind=int),
+    "damage.length": Key(0.5, "mm", "length", "cochran-banner-nonlocal: gauge length ℓ_c of the void-opening rate "
+                         "(Gaussian nonlocal average, s = ℓ_c/sqrt(2π); 0 = the particle spacing, local)",
+                         nonnegative=True),
+    "damage.overstress": Key(0.0, "", "dimensionless", "overstress ramp r: the initiation (flag, a running max) rises "
+                             "from 0 at T = Σ to 1 at T = (1 + r) Σ and scales the growth (0 = the hard flag)",
+                             nonnegative=True),
+    "damage.isolate_below": Key(0.0, "", "dimensionless", "a particle whose intact connectivity Σ w0 (1 - D) / Σ w0 "
+                                "falls below this fraction loses all its bonds (0 = off)", nonnegative=True),
+    "damage.nonlocal_traction": Key(False, doc="initiation from the stress averaged over damage.length", kind=bool),
+    "damage.region": Key("target", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str),
+}
+
 
 def make_damage(res, f) -> dmg.AbstractDamage:
     """The fracture model of a resolved config (``damage.*`` keys)."""
@@ -80,14 +127,8 @@ def damage_from(model="cochran-banner", dtype=None, **keys) -> dmg.AbstractDamag
     """Convenience for scripts and tests: ``damage_from("linear", area="interaction",
     spall_strength=0.012)`` with the config's key names (``damage.`` omitted)
     and values in **internal units** (Mbar, cm)."""
-    import jax.numpy as jnp
-
-    from .config import resolve
-    from .problems.common import DAMAGE_SCHEMA
-
     dtype = dtype or jnp.float64
     if jnp.dtype(dtype) == jnp.float64:  # constants rounded to float32 here would stay rounded
-        from .precision import require_float64
         require_float64("registry.damage_from(dtype=float64)")
     res = resolve({}, DAMAGE_SCHEMA)  # the config's defaults, in internal units
     res["damage.model"] = model
