@@ -11,9 +11,11 @@ file's model sets (so ``ofhc_copper_jc`` adds ``cp`` while ``ofhc_copper``
 itself stays isothermal).  Values are in the config's
 documented units (``jaxsph show`` prints them with their units).
 
-:func:`load` reads the files once; :data:`LIBRARY` in
-:mod:`jaxsph.materials.library` is the flat view (the choice keys plus every
-parameter), :func:`sources` the citation of each value.
+:func:`load` reads the files once (a pure loader: the keys each model
+allows come from :mod:`jaxsph.materials.library`, which calls it);
+:data:`LIBRARY` in :mod:`jaxsph.materials.library` is the flat view (the
+choice keys plus every parameter), :func:`sources` the citation of each
+value.
 """
 
 from __future__ import annotations
@@ -113,28 +115,15 @@ def _read(params_of):
 
 
 @functools.lru_cache(maxsize=None)
-def _cached():
-    from .library import EOS_MODELS, STRENGTH_MODELS
-
-    thermal = {"T0", "cp", "taylor_quinney"}
-
-    def params_of(kind, model):
-        if kind == "thermal":
-            return thermal
-        table = EOS_MODELS if kind == "eos" else STRENGTH_MODELS
-        if model not in table:
-            raise ValueError(f"materials/data: [{kind}.{model}] names no registered {kind} model "
-                             f"(known: {', '.join(table)})")
-        return set(table[model].PARAMS)
-
+def load(params_of) -> dict[str, Entry]:
+    """Every material entry, by library name.  ``params_of(kind, model)`` is
+    the set of keys a table ``[kind.model]`` (``kind`` ``"eos"``,
+    ``"strength"`` or ``"thermal"``, ``model`` ``None``) may set, a
+    ``ValueError`` for an unknown model (the model tables are
+    :mod:`jaxsph.materials.library`'s: this loader imports no model)."""
     return _read(params_of)
 
 
-def load() -> dict[str, Entry]:
-    """Every material entry, by library name."""
-    return _cached()
-
-
-def sources(name: str) -> dict:
+def sources(name: str, params_of) -> dict:
     """Key -> source of the library entry ``name``."""
-    return load()[name].sources
+    return load(params_of)[name].sources

@@ -74,11 +74,22 @@ _DEFAULTS = {"gas_gamma": 1.4, "T0": 300.0, "cp": 0.0, "taylor_quinney": 0.9,
 
 
 
+def _params_of(kind, model):
+    """The keys a database table ``[kind.model]`` may set (:func:`jaxsph.materials.database.load`)."""
+    if kind == "thermal":
+        return {"T0", "cp", "taylor_quinney"}
+    table = EOS_MODELS if kind == "eos" else STRENGTH_MODELS
+    if model not in table:
+        raise ValueError(f"materials/data: [{kind}.{model}] names no registered {kind} model "
+                         f"(known: {', '.join(table)})")
+    return set(table[model].PARAMS)
+
+
 def _library():
     """The database (``materials/data/*.toml``) as flat entries carrying every key."""
     keys = material_keys()
     out = {}
-    for name, entry in database.load().items():
+    for name, entry in database.load(_params_of).items():
         for k in keys:
             if k not in ("eos", "strength"):
                 entry.setdefault(k, _DEFAULTS.get(k, 0.0))
