@@ -29,11 +29,17 @@ order of its contact sums (round-off).
 from __future__ import annotations
 
 import dataclasses
+import time as _time
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .sph.neighbours import ENSEMBLE_AXIS
+from .time.driver import _chunk_plan
+from .time.scan import advance
+from .time.step import initial_contact_list
 
 __all__ = ["PARAMS", "Ensemble", "ensemble", "member_inputs"]
 
@@ -117,9 +123,6 @@ def member_inputs(sim, values: dict):
 
 @eqx.filter_jit
 def _advance_batch(carry, params, geom, static, n_outer: int, n_inner: int):
-    from .sph.neighbours import ENSEMBLE_AXIS
-    from .time.scan import advance
-
     return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner), axis_name=ENSEMBLE_AXIS)(carry, params)
 
 
@@ -129,11 +132,6 @@ def ensemble(sim, t_end: float, output_dt: float | None = None, values: dict | N
     ``damage.spall_strength``, cm for ``damage.d_crit``, m/s for
     ``BODY.velocity``) of ``sim`` to ``t_end`` (µs) in one ``vmap``-ed scan
     per chunk, recording every ``output_dt`` (µs)."""
-    import time as _time
-
-    from .time.driver import _chunk_plan
-    from .time.step import initial_contact_list
-
     values = dict(values or {})
     params, carry, B = member_inputs(sim, values)
     n_inner, n_out, per_chunk = _chunk_plan(sim.dt, t_end, output_dt, chunk_steps)

@@ -16,6 +16,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..sph.kernels import make_kernel
+
 __all__ = ["AbstractArea", "NormalisedArea", "InteractionArea", "ConstantArea", "normalised_area"]
 
 
@@ -32,8 +34,6 @@ def normalised_area(r, h, spacing_i, spacing_j, dim, kernel):
     identical to the thesis' in 1-D, and in 2-D/3-D it gives a bond the
     ``D_CB`` that the same bond has in 1-D.
     """
-    from ..sph.kernels import make_kernel
-
     k1 = make_kernel(kernel, 1)
     a1 = spacing_i * spacing_j * jnp.abs(k1.dw_dr(r, h))
     return a1 * (spacing_i * spacing_j) ** (0.5 * (dim - 1))

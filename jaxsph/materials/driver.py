@@ -29,9 +29,13 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
+from .. import units as U
+from ..precision import require_float64
 from ..sph.linalg import deviator, von_mises
+from .library import LIBRARY, make_material
 from .material import Material
 from .plasticity import radial_return
 from .point import MaterialPoint
@@ -185,16 +189,10 @@ def drive_si(material, path: str = "uniaxial-stress", rate="1e3 1/s", strain: fl
     of numpy arrays: ``t_us``, ``strain``, ``sxx_MPa``, ``syy_MPa``,
     ``sxy_MPa``, ``seq_MPa``, ``p_MPa``, ``eps_p``, ``T_K``, ``E_MPa``
     (internal energy per reference volume, MJ/m³), ``J``."""
-    import numpy as np
-
-    from .. import units as U
-    from .library import LIBRARY, make_material
-
     if isinstance(material, str):
         if material not in LIBRARY:
             raise ValueError(f"material {material!r} is not in the library (see `jaxsph materials`)")
         if dtype == jnp.float64:
-            from ..precision import require_float64
             require_float64("the material-point driver")
         mat = make_material(material, dict(LIBRARY[material], **(overrides or {})), dtype)
     else:

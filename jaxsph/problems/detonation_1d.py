@@ -28,13 +28,18 @@ reference) and ``front.png`` (front position and peak pressure vs time).
 
 from __future__ import annotations
 
+import os
+
+import jax.numpy as jnp
 import numpy as np
 
 from ..config import ConfigError, Key
 from ..materials.explosive import Detonation
+from ..solvers import ulsph
 from ..sph.ghosts import SymmetryPlane
-from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema,
-                        ul_materials, write_outputs)
+from ..time.ul_driver import run_ul
+from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema, ul_materials,
+                        write_outputs)
 
 DESCRIPTION = "1-D Comp B detonation lit at a rigid wall: CJ state, front speed, Taylor wave (UL-SPH)"
 
@@ -51,9 +56,6 @@ SCHEMA = {
 
 
 def build(res):
-    from ..solvers import ulsph
-    import jax.numpy as jnp
-
     dtype = jnp.float64 if res["run.dtype"] == "float64" else jnp.float32
     mats = ul_materials(res, dtype)
     mi = EXPLOSIVES.index(res["column.material"])
@@ -147,8 +149,6 @@ def reference_profile(x, t, tab, D):
 
 def simulate(sim, res, out=None, cfg_toml=None, argv=None):
     """Run, measure and (with ``out``) write the run directory."""
-    from ..time.ul_driver import run_ul
-
     r = run_ul(sim, res["run.t_end"], res["run.output_dt"], chunk_steps=res["run.chunk_steps"])
     summ = measure(r)
     if out is not None:
@@ -191,8 +191,6 @@ def measure(r):
 
 
 def plot(out, r, summ):
-    import os
-
     plt = pyplot()
     st, meta = r.sim.state, r.sim.meta
     x = np.asarray(st.x[:, 0])

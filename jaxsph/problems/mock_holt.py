@@ -96,11 +96,24 @@ import json
 import math
 import os
 
+import jax.numpy as jnp
 import numpy as np
 
+from ..builder import Body, assemble
 from ..config import ConfigError, Key
+from ..damage.fragments import find_fragments
+from ..materials.explosive import Detonation
 from ..materials.library import LIBRARY
-from .common import CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema, materials_from
+from ..output.summary import provenance
+from ..solvers import coupling, ulsph
+from ..solvers.coupling import run_coupled
+from ..sph.ghosts import SymmetryPlane
+from ..sph.packing import PACKINGS, quadrant, rows
+from ..time.driver import SimulationError
+from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, material_schema,
+                     materials_from)
+from .ring import _with_flaws
+from .ul_common import pyplot
 
 DESCRIPTION = "Mock–Holt: Comp B in an ARMCO-iron cylinder (2-D cross-section): UL products + fracturing TL case"
 
@@ -189,8 +202,6 @@ def packed(res):
     2-D the cross-section; 3-D the full cylinder, charge ``0 ≤ z ≤ L``, case
     from ``z0`` to ``z0 + Lc`` (also the size rule of ``--dry-run``).
     Raises :class:`ConfigError` for a geometry that cannot be packed."""
-    from ..sph.packing import PACKINGS, quadrant, rows
-
     ri, ro, dx = res["mock.inner_radius"], res["mock.outer_radius"], res["sph.spacing"]
     if ro <= ri:
         raise ConfigError("mock.outer_radius must exceed mock.inner_radius")
@@ -218,21 +229,12 @@ def packed(res):
 
 def sector_planes(res):
     """The symmetry planes of ``mock.sector`` (none for the full circle)."""
-    from ..sph.ghosts import SymmetryPlane
-
     if res.get("mock.sector", "full") == "quarter":
         return (SymmetryPlane(0, 0.0), SymmetryPlane(1, 0.0))
     return ()
 
 
 def build(res):
-    import jax.numpy as jnp
-
-    from ..builder import Body, assemble
-    from ..materials.explosive import Detonation
-    from ..solvers import coupling, ulsph
-    from .ring import _with_flaws
-
     dim = res["run.dim"]
     ri, ro, dx = res["mock.inner_radius"], res["mock.outer_radius"], res["sph.spacing"]
     kw = builder_kwargs(res)
@@ -321,8 +323,6 @@ class Ring:
     def fragments(self, D, mass, v):
         """:func:`~jaxsph.damage.fragments.find_fragments` of the ring; the
         labels of the run's own particles are ``labels[:n]``."""
-        from ..damage.fragments import find_fragments
-
         return find_fragments(self.nbr, self.mask, self.bonds(D), self.ghost_src,
                               np.tile(np.asarray(mass)[: self.n], self.copies),
                               np.tile(np.asarray(v), (self.copies, 1)) * self.R, n_real=self.copies * self.n)
@@ -466,8 +466,6 @@ def simulate(sim, res, out=None, cfg_toml=None, argv=None, raise_on_error=True):
     """Run, measure and (with ``out``) write the run directory; a failed
     check raises :class:`~jaxsph.time.driver.SimulationError` after the
     outputs are written (``raise_on_error=False``: ``summary["error"]``)."""
-    from ..solvers.coupling import run_coupled
-
     t_end = res["run.t_end"]
     ns = max(1, res["run.snapshots"])
     snap_times = [t_end * (k + 1) / ns for k in range(ns)]
@@ -477,8 +475,6 @@ def simulate(sim, res, out=None, cfg_toml=None, argv=None, raise_on_error=True):
     if out is not None:
         write_run(out, cfg_toml, r, summ, mon, argv)
     if r.error and raise_on_error:
-        from ..time.driver import SimulationError
-
         raise SimulationError(r.error)
     return r, summ
 
@@ -538,9 +534,6 @@ def measure(r, mon):
 
 
 def write_run(out, cfg_toml, r, summ, mon, argv=None):
-    from ..output.summary import provenance
-    from .ul_common import pyplot
-
     os.makedirs(out, exist_ok=True)
     if cfg_toml is not None:
         with open(os.path.join(out, "config.toml"), "w") as f:

@@ -24,9 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sph.ghosts import SymmetryPlane
+from .. import units as U
 from ..builder import Body, assemble, lattice_block
 from ..config import ConfigError, Key
+from ..output.gauges import gauge_units
+from ..output.plots import _pyplot, _save, free_time, gauge_label
+from ..sph.ghosts import SymmetryPlane
 from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from,
                      material_schema, materials_from)
 
@@ -100,7 +103,6 @@ def build(res):
         return sel + offsets[bi]
 
     def position(bi, pos, name):
-        from .. import units as U
         x = U.parse_quantity(pos, "length", key=f"gauges.{name}.position") if isinstance(pos, str) else pos * 0.1
         xs = np.unique(bodies[bi].X[:, 0])
         lo, hi = xs.min() - 0.5 * dx, xs.max() + 0.5 * dx  # the body's faces: a position outside is refused
@@ -143,9 +145,6 @@ def plot_gauges(out_dir, res):
     axis; ``target_mid`` beside it, with the time its particles broke free
     of the target marked (a free piece carries no load, so from then on the
     gauge reads 0 to round-off); other gauges in a third panel."""
-    from ..output.gauges import gauge_units
-    from ..output.plots import _pyplot, _save, free_time, gauge_label
-
     plt = _pyplot()
     sim = res.sim
     by_name = {gg.name: gg for gg in sim.gauges}

@@ -70,10 +70,17 @@ from __future__ import annotations
 
 import math
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 
 from ..builder import Body, assemble
 from ..config import ConfigError, Key
+from ..damage.base import particle_damage
+from ..damage.fragments import fragments_of
+from ..output.gauges import gauge_units
+from ..output.plots import _pyplot
+from ..output.summary import PIECE_MIN_PARTICLES, split_fragments
 from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from,
                      material_schema, materials_from)
 
@@ -140,9 +147,6 @@ def _with_flaws(sim, X, R, size, scatter, seed, fold=False):
     ghosts use the ghost's reference position; ``fold``: the angle of the
     midpoint folded into the first quadrant (``|x|, |y|``), so that a
     bond across a symmetry plane and its mirror copy get the same factor."""
-    import equinox as eqx
-    import jax.numpy as jnp
-
     g = sim.geom
     nbr, mask = np.asarray(g.nbr), np.asarray(g.mask)
     n_bin = max(1, int(round(2 * math.pi * R / size)))
@@ -218,9 +222,6 @@ def build(res):
 def plot_gauges(out_dir, res):
     """``gauges.png`` for the ring: the radial velocity of the outer particle
     at θ = 0 (its x velocity: radial there while it moves along +x)."""
-    from ..output.gauges import gauge_units
-    from ..output.plots import _pyplot
-
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     for gg in res.sim.gauges:
@@ -240,11 +241,6 @@ def plot_damage(out_dir, sim):
     """``damage.png`` for the ring: the particle damage (fraction of bonds
     broken) against the reference angle θ, the mean over the wall's layers
     in bins of one spacing of arc; the cracks are the peaks."""
-    from ..damage.base import particle_damage
-    from ..output.plots import _pyplot
-    from ..output.summary import PIECE_MIN_PARTICLES, split_fragments
-    from ..damage.fragments import fragments_of
-
     plt = _pyplot()
     X = np.asarray(sim.geom.X[: sim.static.n], float)
     pd = np.asarray(particle_damage(sim.carry.state.D, sim.geom.mask))[: sim.static.n]

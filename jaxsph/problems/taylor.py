@@ -67,6 +67,7 @@ import numpy as np
 
 from ..builder import Body, assemble
 from ..config import ConfigError, Key
+from ..output.plots import plot_profile
 from ..sph.ghosts import SymmetryPlane
 from .common import CONTACT_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from, material_schema, materials_from
 
@@ -211,8 +212,6 @@ def profile(sim, bins=None):
 def post(out_dir, res) -> dict:
     """After the run: the :func:`measure` entries for ``summary.json`` and
     ``profile.png``."""
-    from ..output.plots import plot_profile
-
     sim = res.sim
     m = measure(sim)
     z, r = profile(sim)

@@ -29,13 +29,16 @@ from __future__ import annotations
 import itertools
 import os
 
+import jax.numpy as jnp
 import numpy as np
 
 from ..config import Key
 from ..materials.explosive import Detonation
+from ..solvers import ulsph
 from ..sph.ghosts import SymmetryPlane
-from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema,
-                        ul_materials, write_outputs)
+from ..time.ul_driver import run_ul
+from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, pyplot, ul_material_schema, ul_materials,
+                        write_outputs)
 
 DESCRIPTION = "22 cm TNT cube lit at its centre (octant, symmetry planes): lighting times, P_CJ (UL-SPH)"
 
@@ -51,9 +54,6 @@ SCHEMA = {
 
 
 def build(res):
-    from ..solvers import ulsph
-    import jax.numpy as jnp
-
     dtype = jnp.float64 if res["run.dtype"] == "float64" else jnp.float32
     mats = ul_materials(res, dtype)
     mi = EXPLOSIVES.index(res["cube.material"])
@@ -72,8 +72,6 @@ def build(res):
 
 
 def simulate(sim, res, out=None, cfg_toml=None, argv=None):
-    from ..time.ul_driver import run_ul
-
     r = run_ul(sim, res["run.t_end"], res["run.output_dt"], chunk_steps=res["run.chunk_steps"])
     summ = measure(r)
     if out is not None:

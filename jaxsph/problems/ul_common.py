@@ -18,6 +18,7 @@ import numpy as np
 
 from ..config import Key
 from ..materials.library import LIBRARY
+from ..output.summary import provenance
 from .common import material_schema, materials_from
 
 EXPLOSIVES = tuple(k for k in ("comp_b", "tnt") if k in LIBRARY)
@@ -50,8 +51,6 @@ def ul_materials(res, dtype):
 
 def write_outputs(out, cfg_toml, res, summary, argv=None):
     """``config.toml``, ``summary.json`` (with provenance), ``history.csv``."""
-    from ..output.summary import provenance
-
     os.makedirs(out, exist_ok=True)
     if cfg_toml is not None:
         with open(os.path.join(out, "config.toml"), "w") as f:

@@ -67,9 +67,15 @@ from jax import lax
 
 from ..sph.ghosts import extend_scalar, extend_vector, extended_positions, make_ghosts
 from ..sph.linalg import det
+from ..sph.multilevel import build_cross_levels, n_levels_for
 from ..sph.neighbours import _compact, _hash, _list_counts, _scan_buckets
+from ..time import ul_driver
+from ..time import driver as tldriver
 from ..time import step as tlstep
 from ..time.checks import check
+from ..time.driver import SimulationError, _chunk_plan
+from ..time.scan import total_energy
+from ..time.scan import energies as tl_energies
 from . import ulsph
 
 __all__ = ["CrossList", "build_cross_list", "Interface", "interface_forces", "CoupledCarry", "CoupledSimulation",
@@ -270,8 +276,6 @@ def _cross_reach(ul_st, ulg, uls, ulp, tlg, ip, n_tl):
 def build_cross_list_levels(xq, Rq, xt, xs, capacity, prev=None) -> CrossList:
     """:func:`build_cross_list` with a radius per query ``Rq [Nu]``
     (:func:`jaxsph.sph.multilevel.build_cross_levels`); ``r_build = Rq``."""
-    from ..sph.multilevel import build_cross_levels
-
     idx, valid, count, bucket_over = build_cross_levels(xq, Rq, xt, c0=xs.level_cell, n_levels=xs.levels,
                                                         capacity=capacity, cell_capacity=xs.cell_capacity,
                                                         table_size=xs.hash_size)
@@ -341,8 +345,6 @@ def _records(c: CoupledCarry, kes, ulg, tlg, tls):
     """Per block: t, UL energies [3], TL energies [5], interface potential,
     momentum UL [d], TL [d], the TL's mass-averaged radial velocity about the
     origin (2-D) or the z axis (3-D)."""
-    from ..time.scan import energies as tl_energies
-
     ke_ul, ke_tl, pe_tl, pe_i = (k[-1] for k in kes)
     ul, tl = c.ul.state, c.tl.state
     e_ul = ulsph.energies(ul, ke_ul, ulg)
@@ -418,8 +420,6 @@ def couple(ul_sim, tl_sim, *, stiffness=None, gamma=1.0, alpha=None, beta=None, 
     xs = CrossStatic(capacity=8, cell_capacity=cellcap,
                      hash_size=1 << max(4, int(math.ceil(math.log2(8 * x_tl.shape[0])))))
     if uls.search_levels > 0:  # per-particle reach, as the products' own list (levels of 2x from the t = 0 reach)
-        from ..sph.multilevel import n_levels_for
-
         c0 = float(jnp.max(_cross_reach(ul_sim.state, ulg, uls, ulp, tlg, ip, n_tl))) * 1.3
         r_top = max(c0, float(ulp.kernel.kappa) * float(jnp.max(ulg.h0)) * uls.h_max_ratio * 1.3)
         xs = dataclasses.replace(xs, levels=n_levels_for(r_top, c0), level_cell=c0)
@@ -462,8 +462,6 @@ class CoupledResult:
     @property
     def total_energy(self) -> np.ndarray:
         e = self.energy_tl
-        from ..time.scan import total_energy
-
         return self.energy_ul.sum(1) + total_energy(e) + self.pe_interface
 
     @property
@@ -488,9 +486,6 @@ def initial_energy(sim: CoupledSimulation) -> float:
 def _reallocate(sim: CoupledSimulation, start: CoupledCarry, new: CoupledCarry):
     """Grow whichever list overflowed (partners, or the hash-bucket size) and
     rebuild all lists at ``start``."""
-    from ..time import driver as tldriver
-    from ..time import ul_driver
-
     ul, tl, xs = sim.ul, sim.tl, sim.xs
     c = start
     if bool(new.ul.nl.overflow):
@@ -522,8 +517,6 @@ def run_coupled(sim: CoupledSimulation, t_end: float, output_dt: float | None = 
     (CFL, non-finite value) of either solver stops the run
     (:class:`~jaxsph.time.driver.SimulationError`, or ``result.error`` with
     ``raise_on_error=False``)."""
-    from ..time.driver import SimulationError, _chunk_plan
-
     n_inner, n_out, per_chunk = _chunk_plan(sim.dt, t_end, output_dt, chunk_steps)
     e0 = initial_energy(sim)
     recs, carry, done, reallocs, jit_s, err_msg = [], sim.carry, 0, 0, None, None

@@ -76,6 +76,7 @@ from ..sph import neighbours as _nb
 from ..sph.ghosts import extend_scalar, extend_tensor, extend_vector, extended_positions, make_ghosts
 from ..sph.kernels import AbstractKernel, make_kernel
 from ..sph.linalg import safe_inverse
+from ..sph.multilevel import build_level_list, level_list_valid, n_levels_for
 from ..time.checks import Errors, check
 
 __all__ = ["ULState", "ULGeometry", "ULParams", "ULStatic", "ULCarry", "ULSimulation", "NoArtificialStress",
@@ -438,8 +439,6 @@ def build_neighbours(x, h, kernel, geom, static, capacity=None, prev=None):
     Returns ``(list, r_build)`` (``r_build [Ne]`` with levels)."""
     xe = extended_positions(x, geom)
     if static.search_levels > 0:
-        from ..sph.multilevel import build_level_list
-
         R = kernel.kappa * extend_scalar(h, geom) * (1.0 + static.skin)
         nl = build_level_list(xe, R, static.n, c0=static.level_cell, n_levels=static.search_levels,
                               capacity=capacity or static.capacity, cell_capacity=static.cell_capacity,
@@ -471,8 +470,6 @@ def _refresh(carry: ULCarry, kernel, geom, static):
     st = carry.state
     xe = extended_positions(st.x, geom)
     if static.search_levels > 0:
-        from ..sph.multilevel import level_list_valid
-
         need = ~level_list_valid(xe, kernel.kappa * extend_scalar(st.h, geom), carry.nl.x_build, carry.r_build)
     else:
         disp = jnp.sqrt(jnp.max(jnp.sum((xe - carry.nl.x_build) ** 2, axis=-1)))
@@ -590,8 +587,6 @@ def build(X, spacing, materials, body_material=None, *, rho=None, velocity=None,
                       cell_capacity=int(math.ceil(r_est / sp.min()) + 1) ** dim + 4,
                       hash_size=1 << max(4, int(math.ceil(math.log2(8 * ne)))), skin=float(skin))
     if search == "levels":
-        from ..sph.multilevel import n_levels_for
-
         static = dataclasses.replace(static, level_cell=float(r_est),
                                      search_levels=n_levels_for(r_est * h_max_ratio, r_est))
     elif search != "global":
