@@ -38,7 +38,7 @@ CHECKPOINT = "checkpoint.npz"
 def save(out_dir, sim, carry, done: int, recs, extra=None):
     """Write ``out_dir/checkpoint.npz`` for ``carry`` after ``done`` outputs;
     ``recs`` is the list of ``(t, g, e, m)`` record chunks so far."""
-    from .. import __version__
+    from .._version import __version__
 
     buf = io.BytesIO()
     eqx.tree_serialise_leaves(buf, carry)

@@ -21,7 +21,7 @@ import sys
 import jax
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .gauges import gauge_units
 
 

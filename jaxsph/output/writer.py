@@ -31,7 +31,7 @@ import equinox as eqx
 import h5py
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .gauges import gauge_tables_toml, gauge_units, particle_field
 from .plots import plot_run
 from .plots import preload as preload_plots
