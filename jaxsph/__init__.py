@@ -20,10 +20,10 @@ estimate is :func:`jaxsph.api.estimate`: ``jaxsph.estimate`` is the module
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING
 
 from ._version import __version__
 
+TYPE_CHECKING = False  # (typing.TYPE_CHECKING without importing typing)
 if TYPE_CHECKING:  # the lazy names below, for type checkers (and the layer test's import graph)
     from .api import build, config_for, config_toml, load_config, resolve_config, resume, set_config, simulate
     from .builder import Simulation
