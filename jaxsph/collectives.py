@@ -1,7 +1,7 @@
 """Collectives of the sharded step (:mod:`jaxsph.halo`), below the step.
 
-What one shard of an explicit-halo run calls inside :func:`jaxsph.time.step.step`:
-the halo exchange (:meth:`Halo.exchange`, one ``lax.ppermute`` per offset),
+What one shard of an explicit-halo run calls inside
+:func:`jaxsph.time.step.step`: the halo exchange (:meth:`Halo.exchange`, one ``lax.ppermute`` per offset),
 global sums (:func:`gsum`, the identity unsharded), the combined first
 violation (:func:`global_errors`) and the particle contact over
 all-gathered positions (:func:`contact_forces`).  The halo's set-up and the

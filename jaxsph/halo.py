@@ -22,22 +22,27 @@ partitioner, which all-gathers the whole gathered array.  Here
    ghosts G_r]`` (its ghosts only, their sources remapped into own + halo);
    ``nbr`` and ``partner_row`` are remapped into it.  :mod:`jaxsph.sph.ghosts`'
    ``extend_*`` and :func:`jaxsph.solvers.tlsph.partner_values` exchange the
-   halo when ``geom.halo`` is set (:meth:`Halo.exchange`); nothing else of
-   the physics changes.
+   halo when ``geom.halo`` is set (:meth:`~jaxsph.collectives.Halo.exchange`);
+   nothing else of the physics changes.
 3. **Global reductions** with ``psum`` (energies, ledger, momentum, gauges,
    contact and wall potential) where ``static.axis_name`` is set; the CFL
    and finiteness checks combine the shards' first violations
-   (:func:`global_errors`).  Materials are evaluated per row by material
-   index (a slab may hold two bodies).
+   (:func:`~jaxsph.collectives.global_errors`).  Materials are evaluated per
+   row by material index (a slab may hold two bodies).
 4. **Contact** (theory §6): the list rows stay with their particles; the
    candidates *and* the contact force read all-gathered positions and
-   velocities (:func:`contact_forces`): contact pairs are not fixed at
-   set-up, so no static halo covers them.  With particle contact on, the
+   velocities (:func:`~jaxsph.collectives.contact_forces`): contact pairs
+   are not fixed at set-up, so no static halo covers them.  With particle contact on, the
    step therefore still all-gathers ``x`` and ``v`` once per step (for the
    contact only); the bond gathers never do.
 
 Not supported here: an updated reference configuration (as in
 :mod:`jaxsph.parallel`), ensembles.
+
+Layers: the collectives a shard's step calls (the halo exchange, ``gsum``,
+``global_errors``, ``contact_forces``) live below the step in
+:mod:`jaxsph.collectives` (re-exported here); this module, the set-up and
+the sharded scan, sits above :mod:`jaxsph.time.scan`.
 """
 
 from __future__ import annotations

@@ -8,6 +8,9 @@ jaxsph enables float64 only where it runs a float64 configuration
 ``dtype=float64``, the ``jaxsph`` command line and the calibration scripts
 call :func:`require_float64`.  A float32 configuration leaves the
 flag as it is.
+
+:func:`setup_jit` compiles a set-up stage so that it gives the bytes of its
+op-by-op evaluation (the builder's and :func:`jaxsph.sph.bonds.bond_geometry`'s).
 """
 
 from __future__ import annotations

@@ -12,9 +12,10 @@ Three kinds of data (STYLE.md):
 - :class:`Static` — counts, dimension, capacities, numerical flags
   (``eqx.field(static=True)``; changing them recompiles);
 
-and :class:`State`, the evolving particle fields.  Units: cm, g, µs, Mbar.
-Shapes: ``N`` real particles, ``G`` ghosts, ``Ne = N + G``, ``K`` bond slots,
-``d`` dimension.
+and :class:`State`, the evolving particle fields (with the contact list, the
+first violation and the step counter: the scan's :class:`Carry`).  Units:
+cm, g, µs, Mbar.  Shapes: ``N`` real particles, ``G`` ghosts,
+``Ne = N + G``, ``K`` bond slots, ``d`` dimension.
 """
 
 from __future__ import annotations

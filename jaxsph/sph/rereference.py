@@ -81,8 +81,8 @@ def rereference(sim, carry):
     planes = tuple(meta.get("symmetry_planes", ()))
     ghosts = _ghosts.make_ghosts(x, planes, band=kern.kappa * h.max() * 1.0001) if planes else _ghosts.no_ghosts(dim)
     table = _bonds.build_bonds(x, h, body, kern.kappa, ghosts)
-    bond = _bonds.bond_geometry(table, x, h, np.concatenate([spacing, spacing[ghosts.src]]), ghosts, kern, meta["kernel"],
-                                 dim, n, None, 0.0, 0, np.float64)
+    bond = _bonds.bond_geometry(table, x, h, np.concatenate([spacing, spacing[ghosts.src]]), ghosts, kern,
+                                 meta["kernel"], dim, n, None, 0.0, 0, np.float64)
     # padded to capacities that only grow (bond slots, ghosts), so that most updates do not recompile
     K = max(int(meta.get("reference_update_K", 0)), 8 * math.ceil(1.2 * table.K / 8))
     G = max(int(meta.get("reference_update_G", 0)), 128 * math.ceil(1.25 * ghosts.n / 128)) if planes else 0
