@@ -194,7 +194,16 @@ def _wave_speed(res, names):
     from .builder import reference_wave_speed
     from .problems.common import materials_from
 
-    return max(reference_wave_speed(m) for m in materials_from(res, names, jnp.float32))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an overflow is reported below, by name
+        speeds = {n: reference_wave_speed(m) for n, m in zip(names, materials_from(res, names, jnp.float32))}
+    for n, c in speeds.items():
+        if not (math.isfinite(c) and c > 0):
+            raise ConfigError(f"materials.{n}: its reference wave speed sqrt((K + 4G/3)/rho0) is {c:g} cm/us, not a "
+                              "positive finite number: check its EOS and strength values (`jaxsph show " + n + "`)")
+    return max(speeds.values())
 
 
 def _time_step(problem, res, spacing, mats):
@@ -223,6 +232,11 @@ def body_speed(res) -> float:
 # the model is Newtonian: speeds of order of the speed of light (c = 2.998e4 cm/µs) are outside it
 LIGHT_SPEED = 2.99792458e4  # cm/µs
 MAX_SPEED = 0.01 * LIGHT_SPEED
+# no physical input in cm, g, µs, Mbar comes near this; products of two such values stay finite in float64, and
+# the value itself in float32 (3.4e38)
+MAX_MAGNITUDE = 1e30
+MAX_STEPS = 1e12  # a run of more steps would take centuries at any rate this code reaches
+MIN_SPACING = 1e-7  # cm: 1 nm, a few atoms (0.25 nm apart in a metal): below it there is no continuum to model
 
 
 def check_physics(res, schema):
@@ -232,10 +246,19 @@ def check_physics(res, schema):
     (the mechanics is Newtonian), and more snapshots than the run has
     outputs (a snapshot is taken at an output)."""
     for k, v in res.items():
+        if isinstance(v, float) and abs(v) > MAX_MAGNITUDE:
+            raise ConfigError(f"{k} = {v:g} (internal units: cm, g, us, Mbar) is beyond what the model can "
+                              f"represent (|value| <= {MAX_MAGNITUDE:g})")
         key = schema.get(k)
         if key is not None and key.dimension == "velocity" and isinstance(v, (int, float)) and abs(v) >= MAX_SPEED:
             raise ConfigError(f"{k} = {abs(v) * 1e4:.4g} m/s is {abs(v) / LIGHT_SPEED:.2g} of the speed of light: "
                               f"outside this Newtonian model (at most {MAX_SPEED * 1e4:.3g} m/s)")
+    if res.get("sph.spacing") is not None and res["sph.spacing"] < MIN_SPACING:
+        raise ConfigError(f"sph.spacing = {res['sph.spacing'] * 1e7:.3g} nm is below {MIN_SPACING * 1e7:g} nm: "
+                          "a particle is a piece of continuum, and this is a few atoms")
+    if not res["run.t_end"] / res["run.output_dt"] <= MAX_STEPS:
+        raise ConfigError(f"run.t_end / run.output_dt = {res['run.t_end'] / res['run.output_dt']:.3g} outputs: more "
+                          f"than {MAX_STEPS:.0e}")
     n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
     snaps = res.get("run.snapshots")
     if snaps is not None and snaps > n_out:
@@ -342,9 +365,12 @@ def estimate(problem: str, res: dict) -> Estimate:
     per_slot = _PEAK_PER_SLOT_INTACT if res.get("damage.model", "none") == "none" else _PEAK_PER_SLOT
     peak = _BASE_BYTES + (_FLOAT32_PEAK if s < 1 else 1.0) * per_slot * (n + ng) * K
     dt = _time_step(problem, res, spacing, mats)
+    if dt and not res["run.t_end"] / dt <= MAX_STEPS:
+        raise ConfigError(f"run.t_end = {res['run.t_end']:g} us in steps of {dt:.3g} us is more than {MAX_STEPS:.0e} "
+                          "steps: beyond any run (coarsen sph.spacing, or shorten run.t_end)")
     steps = int(math.ceil(res["run.t_end"] / dt - 1e-6)) if dt else None
     outputs = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
-    run_s = n * K * steps / BOND_SLOT_STEPS_PER_S if steps else None
+    run_s = float(n) * K * steps / BOND_SLOT_STEPS_PER_S if steps else None
     return Estimate(problem, dim, n, ng, K, n * K // 2 * 2, dt, steps, outputs, arrays, peak, run_s,
                     physical_memory(), notes)
 

@@ -12,7 +12,7 @@ below it; circles inside a layer are caught by the cycle test).  They are
 per module, not per package: ``sph``, ``solvers``, ``time`` and ``output``
 each span several layers.
 
-0. **foundation** — ``_version``, ``units``, ``config``, ``precision``,
+0. **foundation** — ``_version``, ``units``, ``config``, ``files``, ``precision``,
    ``allocator``: no physics.
 1. **SPH numerics** — ``sph.linalg``, ``sph.kernels``, ``sph.ghosts``,
    ``sph.packing`` and the TL-SPH operators ``solvers.tlsph``.
@@ -57,7 +57,8 @@ ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
 # (layer, modules): a name ``P.*`` is the package P and everything in it; the
 # most specific entry names a module's layer
 LAYERS = (
-    ("foundation", ("jaxsph._version", "jaxsph.units", "jaxsph.config", "jaxsph.precision", "jaxsph.allocator")),
+    ("foundation", ("jaxsph._version", "jaxsph.units", "jaxsph.config", "jaxsph.precision", "jaxsph.allocator",
+                    "jaxsph.files")),
     ("sph numerics", ("jaxsph.sph", "jaxsph.sph.linalg", "jaxsph.sph.kernels", "jaxsph.sph.ghosts",
                       "jaxsph.sph.packing", "jaxsph.solvers", "jaxsph.solvers.tlsph")),
     ("models", ("jaxsph.materials.*", "jaxsph.damage.*", "jaxsph.boundaries.*", "jaxsph.time", "jaxsph.time.checks")),
