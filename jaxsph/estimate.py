@@ -104,7 +104,11 @@ def physical_memory() -> int | None:
 
 
 def bond_slots(dim: int, support: float) -> int:
-    """Lattice points (unit spacing) with ``0 < |m| < support``."""
+    """Lattice points (unit spacing) with ``0 < |m| < support``: counted up to
+    a support of 16 spacings, beyond it the ball's volume (exact to well
+    under 1 % there; no loop of the support's size)."""
+    if support > 16:
+        return int(math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) * min(support, 1e100) ** dim)
     r = int(math.ceil(support))
     return sum(1 for m in itertools.product(range(-r, r + 1), repeat=dim)
                if 0 < sum(c * c for c in m) < support * support)
@@ -212,6 +216,9 @@ def _time_step(problem, res, spacing, mats):
     if mats is None:  # updated-Lagrangian problems: Δt = cfl · spacing / D (their builders' rule)
         name = res.get("column.material") or res.get("cube.material")
         D = res.get(f"materials.{name}.det_velocity")
+        if D is not None and not D > 0:
+            raise ConfigError(f"materials.{name}.det_velocity = {D * 1e4:g} m/s: the explosive's detonation velocity "
+                              "must be positive (it sets the time step and the burn)")
         dt = res["run.cfl"] * res["sph.spacing"] / D if D else None
     else:  # the builder's stable step: cfl · spacing / (c_L + |v|), |v| the fastest body's initial speed
         dt = res["run.cfl"] * spacing / (_wave_speed(res, mats) + body_speed(res))
@@ -244,7 +251,8 @@ def check_physics(res, schema):
     represent: a speed (any key of dimension velocity: body speeds, sound
     speeds, detonation velocities) of 1 % of the speed of light or more
     (the mechanics is Newtonian), and more snapshots than the run has
-    outputs (a snapshot is taken at an output)."""
+    outputs (a snapshot is taken at an output; the key's default stands for
+    "this many, or one per output in a shorter run")."""
     for k, v in res.items():
         if isinstance(v, float) and abs(v) > MAX_MAGNITUDE:
             raise ConfigError(f"{k} = {v:g} (internal units: cm, g, us, Mbar) is beyond what the model can "
@@ -261,7 +269,8 @@ def check_physics(res, schema):
                           f"than {MAX_STEPS:.0e}")
     n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
     snaps = res.get("run.snapshots")
-    if snaps is not None and snaps > n_out:
+    default = getattr(schema.get("run.snapshots"), "default", None)
+    if snaps is not None and snaps > n_out and snaps != default:  # the default takes one per output of a short run
         raise ConfigError(f"run.snapshots = {snaps} is more than the run's {n_out} outputs (a snapshot is taken at "
                           f"an output): at most {n_out}, or shorten run.output_dt")
 

@@ -69,7 +69,7 @@ def read_meta(out_dir) -> dict:
         raise ConfigError(f"{out_dir}: no {CHECKPOINT} to resume from (set run.checkpoint_every, or interrupt "
                           "a run with Ctrl-C / SIGTERM, to get one)")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # (np.load leaks its file on a bad zip)
             missing = [k for k in _MEMBERS if k not in z.files]
             if missing:
                 raise KeyError(f"no {', '.join(missing)}")
@@ -106,7 +106,7 @@ def load(out_dir, sim, fingerprint: str | None = None):
     like = type(sim.carry)(state=sim.carry.state, clist=initial_contact_list(sim.carry.state, sim.geom, static),
                            errors=sim.carry.errors, step=sim.carry.step)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             carry = eqx.tree_deserialise_leaves(io.BytesIO(z["carry"].tobytes()), like)
             recs = [tuple(np.asarray(z[k]) for k in ("time", "gauges", "energy", "momentum"))]
     except Exception as e:  # noqa: BLE001 - a carry that does not fit the state is a damaged file

@@ -24,7 +24,8 @@ RUN_SCHEMA = {
     "run.dt": Key(0.0, "us", "time", "fixed time step; 0 = from run.cfl", nonnegative=True),
     "run.dtype": Key("float64", doc="floating-point precision", choices=("float64", "float32"), kind=str),
     "run.chunk_steps": Key(2000, doc="steps per jitted chunk (output and checks between chunks)", kind=int, positive=True),
-    "run.snapshots": Key(5, doc="number of full particle snapshots written to result.h5", kind=int, nonnegative=True),
+    "run.snapshots": Key(5, doc="number of full particle snapshots written to result.h5 (at most one per output; "
+                         "the default takes one per output of a shorter run)", kind=int, nonnegative=True),
     "run.checkpoint_every": Key(0.0, "us", "time", "write DIR/checkpoint.npz at the first chunk end past each multiple "
                                 "of this (0 = only at the end and on an interrupt); `jaxsph run DIR --resume`",
                                 nonnegative=True),
