@@ -243,6 +243,7 @@ MAX_SPEED = 0.01 * LIGHT_SPEED
 # the value itself in float32 (3.4e38)
 MAX_MAGNITUDE = 1e30
 MAX_STEPS = 1e12  # a run of more steps would take centuries at any rate this code reaches
+MAX_OUTPUTS = 1e6  # records of a run: ~100 B a gauge row, so 10^6 of them are already ~100 MB of CSV
 MIN_SPACING = 1e-7  # cm: 1 nm, a few atoms (0.25 nm apart in a metal): below it there is no continuum to model
 
 
@@ -264,9 +265,13 @@ def check_physics(res, schema):
     if res.get("sph.spacing") is not None and res["sph.spacing"] < MIN_SPACING:
         raise ConfigError(f"sph.spacing = {res['sph.spacing'] * 1e7:.3g} nm is below {MIN_SPACING * 1e7:g} nm: "
                           "a particle is a piece of continuum, and this is a few atoms")
-    if not res["run.t_end"] / res["run.output_dt"] <= MAX_STEPS:
+    if not res["run.t_end"] / res["run.output_dt"] <= MAX_OUTPUTS:
         raise ConfigError(f"run.t_end / run.output_dt = {res['run.t_end'] / res['run.output_dt']:.3g} outputs: more "
-                          f"than {MAX_STEPS:.0e}")
+                          f"than {MAX_OUTPUTS:.0e} records (gauges.csv and energy.csv alone would take GBs); "
+                          "lengthen run.output_dt")
+    if res.get("run.cfl") is not None and res["run.cfl"] > 1.0:
+        raise ConfigError(f"run.cfl = {res['run.cfl']:g}: a Courant number above 1 is unstable for the explicit "
+                          "time integration (theory §3); the defaults are 0.15-0.3")
     n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
     snaps = res.get("run.snapshots")
     default = getattr(schema.get("run.snapshots"), "default", None)
@@ -403,6 +408,12 @@ def check_times(res):
                           "no output would be recorded")
     if res.get("run.dt") and res["run.dt"] > odt * (1 + 1e-12):
         raise ConfigError(f"run.dt = {res['run.dt']:g} us is longer than run.output_dt = {odt:g} us")
+    if res.get("run.dt"):  # records come every round(output_dt / dt) steps: that must be output_dt itself
+        k = odt / res["run.dt"]
+        if abs(k - round(k)) > 1e-6 * k:
+            raise ConfigError(f"run.output_dt = {odt:g} us is not a multiple of run.dt = {res['run.dt']:g} us "
+                              f"(outputs would come every {round(k) * res['run.dt']:.6g} us): make it one, or set "
+                              "run.dt = 0 (the step then divides output_dt)")
 
 
 def check_fits(est: Estimate):

@@ -128,6 +128,9 @@ RUN = [
     (["--set", "run.dt=0.05", "--set", "run.output_dt=0.01"], "is longer than run.output_dt"),
     (["--dim", "3", "--set", "sph.spacing=0.002"], "more than 80% of this machine's"),
     (["--devices", "0"], "--devices 0: at least 1"),
+    (["--set", "run.cfl=5"], "a Courant number above 1 is unstable"),
+    (["--set", "run.output_dt=1e-7"], "more than 1e+06 records"),
+    (["--set", "run.dt=0.003", "--set", "run.output_dt=0.05"], "is not a multiple of run.dt"),
 ]
 # other problems' sizes: counted in closed form and refused, fast, before anything exists
 SIZES = [
@@ -190,6 +193,9 @@ def test_files_and_folders(capsys, tmp_path, earlier):
     cases.append((["show", "ofhc_copper", "--eos", "no-such-eos"], "has no eos set"))
     cases.append((["point", "no-such-material", "--out", str(tmp_path / "pt")], "unknown material"))
     cases.append((["point", "ofhc_copper", "--set", "nokey=1", "--out", str(tmp_path / "pt")], "not a key of"))
+    cases.append((["point", "ofhc_copper", "--rate", "1e20 1/s", "--out", str(tmp_path / "pt")], "at most 1e10 1/s"))
+    cases.append((["point", "ofhc_copper", "--rate", "0 1/s", "--out", str(tmp_path / "pt")], "non-zero strain rate"))
+    cases.append((["point", "ofhc_copper", "--steps", "0", "--out", str(tmp_path / "pt")], "need at least 1"))
     for argv, needle in cases:
         assert needle in one_line(capsys, main(argv)), argv
     assert digest(earlier) == before and f.read_text() == "x"

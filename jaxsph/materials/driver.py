@@ -24,6 +24,8 @@ takes and returns SI-friendly units.
 
 from __future__ import annotations
 
+import math
+
 from typing import NamedTuple
 
 import equinox as eqx
@@ -198,6 +200,11 @@ def drive_si(material, path: str = "uniaxial-stress", rate="1e3 1/s", strain: fl
     else:
         mat = material
     r = U.parse_quantity(rate, "rate", key="rate") if isinstance(rate, str) else float(rate)
+    if not (math.isfinite(r) and 0 < abs(r) * 1e6 <= 1e10):  # internal 1/us
+        from ..config import ConfigError
+
+        raise ConfigError(f"rate = {r * 1e6:g} 1/s: give a non-zero strain rate of at most 1e10 1/s in magnitude "
+                          "(the strength models are calibrated to ~1e6 1/s; shock fronts in metals reach ~1e9 1/s)")
     if r == 0 or not np.isfinite(r):
         raise ValueError(f"rate = {rate!r}: needs a finite, non-zero strain rate")
     T = None if T0 is None else (U.parse_quantity(T0, "temperature", key="T0") if isinstance(T0, str) else float(T0))
