@@ -65,10 +65,10 @@ def hlo(s, halos):
 
     from jaxsph import halo, parallel
 
-    part, mesh = s.meta["partition"], s.meta["mesh"]
+    part, mesh = s.sharding.partition, s.sharding.mesh
     npad = part.n + part.n_pad
     if halos == "explicit":
-        plan = s.meta["halo"]
+        plan = s.sharding.halo
         low = halo._advance.lower(halo.placed(s.carry, mesh, npad), s.params, plan.geom, halo.local_static(s.static, plan), 1, 1, mesh, npad)
     else:
         low = parallel._advance.lower(s.carry, s.params, s.geom, s.static, 1, 1, mesh, npad, part.contact)
@@ -115,7 +115,7 @@ def main(argv=None):
                   f"(load {os.getloadavg()[0]:.2f})")
         for k in a.devices:
             s = parallel.shard(sim, k, halos="explicit")
-            plan, part = s.meta["halo"], s.meta["partition"]
+            plan, part = s.sharding.halo, s.sharding.partition
             npad = part.n + part.n_pad
             print(f"panov {dim}-D N={part.n} (padded {npad}) k={k} R={plan.rows}: halo rows/shard {plan.halo_rows} "
                   f"(real need {list(plan.need)}) = {plan.halo_rows / plan.rows:.3f} N/k; ghosts/shard "

@@ -34,7 +34,8 @@ from .sph.neighbours import build_contact_list_setup
 from .state import Carry, Geometry, Ledger, Params, State, Static
 from .time.checks import Errors
 
-__all__ = ["Body", "Gauge", "Numerics", "Simulation", "assemble", "lattice_block", "reference_wave_speed"]
+__all__ = ["Body", "Gauge", "Numerics", "ReferenceUpdate", "Simulation", "assemble", "lattice_block",
+           "reference_wave_speed"]
 
 @dataclasses.dataclass
 class Body:
@@ -74,10 +75,26 @@ class Numerics:
     lock_transverse: bool = False
 
 
+@dataclasses.dataclass(frozen=True)
+class ReferenceUpdate:
+    """Updated reference configuration (:mod:`jaxsph.sph.rereference`):
+    re-reference when a particle's deformation passes ``threshold``, checked
+    every ``interval_us`` µs (between chunks)."""
+
+    threshold: float
+    interval_us: float = 1.0
+
+
 @dataclasses.dataclass
 class Simulation:
     """Everything a run needs.  ``carry`` holds the state, the contact list
-    and the error record; ``meta`` is plain-Python information for output."""
+    and the error record.  The fields below ``meta`` steer the run and its
+    output: ``reference_update`` (``None``: total Lagrangian), the problem's
+    ``post(out_dir, res) -> dict`` hook and ``summary_extra`` entries, its
+    ``gauge_specs`` (tables for the run's config), the ``initial_energy``
+    (kinetic + internal, the energy balance's zero) and ``sharding`` (a
+    :class:`jaxsph.parallel.Sharding`; ``None`` unsharded).  ``meta`` is
+    free-form provenance for output: nothing branches on it."""
 
     carry: Carry
     params: Params
@@ -86,6 +103,12 @@ class Simulation:
     gauges: list
     bodies: list
     meta: dict
+    initial_energy: float = 0.0
+    reference_update: ReferenceUpdate | None = None
+    post: object = None  # callable (out_dir, res) -> dict, or None
+    gauge_specs: dict = dataclasses.field(default_factory=dict)
+    summary_extra: dict = dataclasses.field(default_factory=dict)
+    sharding: object = None  # jaxsph.parallel.Sharding, or None
 
     @property
     def state(self) -> State:
@@ -94,6 +117,14 @@ class Simulation:
     @property
     def dt(self) -> float:
         return float(self.params.dt)
+
+    def body_ranges(self):
+        """``[(name, start, stop)]`` of the bodies in the built particle order."""
+        out, start = [], 0
+        for b in self.bodies:
+            out.append((b.name, start, start + len(b.X)))
+            start += len(b.X)
+        return out
 
 
 def lattice_block(lo, hi, spacing, dim):
@@ -205,11 +236,12 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         "h_factor": numerics.h_factor, "symmetry_planes": tuple(symmetry_planes),
         "bodies": [{"name": b.name, "n": len(b.X), "slice": s_[:2]} for b, s_ in zip(bodies, slices)],
         "contact_capacity": cap, "dtype": jnp.dtype(dtype).name,
-        # kinetic + internal (Σ V0 E: nonzero for bodies that start with E0, e.g. JWL products)
-        "initial_energy": float(0.5 * np.sum(mass[:, None] * v0**2) + np.sum(V0[:n] * np.asarray(state.E))),
     }
+    # kinetic + internal (Σ V0 E: nonzero for bodies that start with E0, e.g. JWL products)
+    e0 = float(0.5 * np.sum(mass[:, None] * v0**2) + np.sum(V0[:n] * np.asarray(state.E)))
+    meta["initial_energy"] = e0  # (provenance: the typed field is sim.initial_energy)
     return Simulation(carry=carry, params=params, geom=geom, static=static, gauges=list(gauges),
-                      bodies=list(bodies), meta=meta)
+                      bodies=list(bodies), meta=meta, initial_energy=e0)
 
 
 def _thin_body(bodies, dim, planes):

@@ -75,10 +75,10 @@ class Ensemble:
 
 
 def _body_slice(sim, name):
-    for b in sim.meta.get("bodies", []):
-        if b["name"] == name:
-            return b["slice"]
-    known = ", ".join(b["name"] for b in sim.meta.get("bodies", []))
+    for b, a, z in sim.body_ranges():
+        if b == name:
+            return (a, z)
+    known = ", ".join(b for b, _, _ in sim.body_ranges())
     raise KeyError(f"no body {name!r} for {name}.velocity (bodies: {known})")
 
 

@@ -100,6 +100,17 @@ class Partition:
         return inv
 
 
+@dataclasses.dataclass(frozen=True)
+class Sharding:
+    """A sharded simulation's layout (``Simulation.sharding``): the
+    :class:`Partition`, the device ``mesh`` and, with explicit halos, the
+    :class:`~jaxsph.halo.HaloPlan` (``None`` with GSPMD)."""
+
+    partition: Partition
+    mesh: Mesh
+    halo: object = None
+
+
 def default_halos(contact: str) -> str:
     """``"explicit"`` halos (:mod:`jaxsph.halo`) where they apply (the
     contact list's rows with their particles), else ``"gspmd"``: the
@@ -170,15 +181,15 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     """``sim`` reordered (:func:`partition_order`, or ``order``), padded to a
     multiple of the device count and placed on the mesh (module docstring).
     The result is an ordinary :class:`~jaxsph.builder.Simulation` (run it with
-    :func:`run`/:func:`advance`); ``sim.meta["partition"]`` is its
-    :class:`Partition`.  ``pad_multiple`` pads N to a multiple of it
+    :func:`run`/:func:`advance`); ``sim.sharding`` is its :class:`Sharding`
+    (``.partition`` the :class:`Partition`).  ``pad_multiple`` pads N to a multiple of it
     instead of the device count (a multiple of the device count; testing).
     ``halos="explicit"`` (the default with ``contact="rows"``): the step runs
     under ``shard_map`` with static halos (:mod:`jaxsph.halo`;
-    ``sim.meta["halo"]`` its :class:`~jaxsph.halo.HaloPlan`); ``"gspmd"``
+    ``sim.sharding.halo`` its :class:`~jaxsph.halo.HaloPlan`); ``"gspmd"``
     (the default with ``contact="replicated"``): the SPMD partitioner places
     the communication."""
-    if sim.geom.F0 is not None or float(sim.meta.get("reference_update", 0.0) or 0.0) > 0:
+    if sim.geom.F0 is not None or (sim.reference_update is not None and sim.reference_update.threshold > 0):
         raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
     if contact not in ("rows", "replicated"):
         raise ValueError(f"contact = {contact!r}: 'rows' or 'replicated'")
@@ -283,14 +294,12 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     clist = eqx.tree_at(lambda c: c.n_builds, clist, sim.carry.clist.n_builds)
     carry = type(sim.carry)(state=state, clist=clist, errors=sim.carry.errors, step=sim.carry.step)
     part = Partition(perm=perm, n=n, n_pad=n_pad, n_ghost=G, n_devices=k, contact=contact, halos=halos)
-    meta = dict(sim.meta)
-    meta["partition"] = part
-    meta["mesh"] = mesh
+    plan = None
     if halos == "explicit":
         plan = halo.build(geom, static, part)
-        meta["halo"] = dataclasses.replace(plan, geom=jax.device_put(
-            plan.geom, NamedSharding(mesh, PartitionSpec("p"))))
-    out = dataclasses.replace(sim, carry=carry, geom=geom, static=static, meta=meta)
+        plan = dataclasses.replace(plan, geom=jax.device_put(plan.geom, NamedSharding(mesh, PartitionSpec("p"))))
+    out = dataclasses.replace(sim, carry=carry, geom=geom, static=static, meta=dict(sim.meta),
+                              sharding=Sharding(partition=part, mesh=mesh, halo=plan))
     return place(out)
 
 
@@ -307,7 +316,7 @@ def _specs(tree, npad, mesh):
 
 def place(sim):
     """Put a sharded simulation's arrays on its mesh (rows sharded, the rest replicated)."""
-    part, mesh = sim.meta["partition"], sim.meta["mesh"]
+    part, mesh = sim.sharding.partition, sim.sharding.mesh
     npad = part.n + part.n_pad
     carry = _put(sim.carry, npad, mesh, part.contact)
     geom = _put(sim.geom, npad, mesh)
@@ -376,9 +385,9 @@ def advance(carry, params, geom, static, n_outer: int, n_inner: int, *, partitio
 def advance_for(sim):
     """An ``advance`` with :func:`jaxsph.time.scan.advance`'s signature for
     the driver (``driver.run(..., advance=advance_for(sim))``)."""
-    part, mesh = sim.meta["partition"], sim.meta["mesh"]
+    part, mesh = sim.sharding.partition, sim.sharding.mesh
     if part.halos == "explicit":
-        plan = sim.meta["halo"]
+        plan = sim.sharding.halo
 
         def adv_x(carry, params, geom, static, n_outer, n_inner, **kw):
             return halo.advance(carry, params, static, n_outer, n_inner, plan=plan, mesh=mesh,
@@ -416,7 +425,7 @@ def unshard(sim, original):
     """``original`` (the unsharded simulation it was made from) with the
     state of the sharded ``sim``, in the original order (host arrays).  The
     contact list is rebuilt in the original order."""
-    part = sim.meta["partition"]
+    part = sim.sharding.partition
     c = unshard_carry(sim.carry, part)
     clist = initial_contact_list(c.state, original.geom, original.static,
                                  capacity=int(sim.carry.clist.idx.shape[1]))
@@ -455,7 +464,7 @@ def run(sim, t_end, output_dt=None, *, devices=None, contact: str = "rows", orde
     if start is not None:
         sim = dataclasses.replace(sim, carry=start[0])
     s = shard(sim, devices, contact=contact, order=order, pad_multiple=pad_multiple, halos=halos)
-    part = s.meta["partition"]
+    part = s.sharding.partition
     if start is not None:
         start = (s.carry,) + tuple(start[1:])
     w = None if writer is None else _WriterProxy(writer, part, original)

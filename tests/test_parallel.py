@@ -79,9 +79,9 @@ import halo as bench
 from jaxsph import halo
 cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "contact.enabled", False)
 s = parallel.shard(api.build(cfg), 2, halos="explicit")
-plan, npad = s.meta["halo"], s.static.n
-low = halo._advance.lower(halo.placed(s.carry, s.meta["mesh"], npad), s.params, plan.geom,
-                          halo.local_static(s.static, plan), 1, 1, s.meta["mesh"], npad)
+plan, npad = s.sharding.halo, s.static.n
+low = halo._advance.lower(halo.placed(s.carry, s.sharding.mesh, npad), s.params, plan.geom,
+                          halo.local_static(s.static, plan), 1, 1, s.sharding.mesh, npad)
 counts, shapes = bench.collectives(low.lowered.compile().as_text())
 out["hlo"] = {"counts": dict(counts), "all_gather": dict(shapes), "npad": npad, "halo_rows": plan.halo_rows}
 print("RESULT " + json.dumps(out))
@@ -154,7 +154,7 @@ def test_halo_plan_remaps_bonds(panov_2d):
     from jaxsph import halo, parallel
 
     s = parallel.shard(panov_2d, 1, pad_multiple=4)
-    part = dataclasses.replace(s.meta["partition"], n_devices=4)
+    part = dataclasses.replace(s.sharding.partition, n_devices=4)
     plan = halo.build(s.geom, s.static, part)
     g, R = s.geom, plan.rows
     assert s.static.n_ghost > 0 and 0 < plan.halo_rows < R
@@ -178,7 +178,7 @@ def test_partition_keeps_bodies_contiguous(panov_2d):
     for a, b, _ in sim.static.body_slices:
         assert sorted(order[a:b]) == list(range(a, b))
     s = parallel.shard(sim, 1, pad_multiple=4)
-    part = s.meta["partition"]
+    part = s.sharding.partition
     assert (part.n, part.n_pad) == (108, 0) and s.static.n == 108
     s = parallel.shard(sim, 1, pad_multiple=5)  # 108 -> 110: two inert particles, far away, no bonds, fixed
     import numpy as np

@@ -10,7 +10,7 @@ computed.  Use it as a context manager::
 ``RunWriter(..., resume={"done": n, "t_us": t})`` reopens a run directory for
 :func:`jaxsph.api.resume` (records after the checkpoint cut back).
 ``close(res)`` writes the final snapshot, the damage and fragment groups,
-the problem's own outputs (``sim.meta["post"](out_dir, res) -> dict`` of
+the problem's own outputs (``sim.post(out_dir, res) -> dict`` of
 summary entries, e.g. the Taylor bar's profile), then ``summary.json`` (:mod:`.summary`) and the plots (:mod:`.plots`).  If the
 block is left by an exception before ``close``, ``__exit__`` records the
 exception in the ``error`` attribute of ``result.h5`` and closes the files;
@@ -126,10 +126,10 @@ class RunWriter:
         self.argv = argv
         self.closed = False
         self._config = None if config_toml is None else \
-            config_toml + gauge_tables_toml(sim.meta.get("gauge_specs", {}), config_toml)
+            config_toml + gauge_tables_toml(sim.gauge_specs, config_toml)
         self.scales = [gauge_units(gg.field) for gg in sim.gauges]
         self.snap_every = max(1, (n_out_expected or 1) // max(snapshots, 1)) if snapshots else None
-        self.e0 = float(sim.meta.get("initial_energy", 0.0))
+        self.e0 = float(sim.initial_energy)
         self.last_snap_t = None
         self.n_written = 0
         self.n_snap = 0  # snapshot groups written (scheduled ones and the final states)
@@ -229,7 +229,7 @@ class RunWriter:
                         ("mass", np.asarray(sim.geom.mass, float)[:n], mass_unit(d)),
                         ("spacing", np.asarray(sim.geom.spacing[:n], float), "cm"),
                         ("body", body, "index"), ("index", np.arange(n, dtype=np.int32), "index")))
-        ref["body"].attrs["names"] = ",".join(b["name"] for b in sim.meta.get("bodies", ()))
+        ref["body"].attrs["names"] = ",".join(name for name, _, _ in sim.body_ranges())
         self.snap = h.create_group("snapshots")
 
     # ---- context manager ----
@@ -381,12 +381,12 @@ class RunWriter:
                 print(f"warning: damage outputs failed: {exc}", file=sys.stderr)
                 dmg = {}
         post = {}
-        if sim.meta.get("post") is not None:  # the problem's own measurements and plots
+        if sim.post is not None:  # the problem's own measurements and plots
             try:
-                post = sim.meta["post"](self.dir, res)
+                post = sim.post(self.dir, res)
             except Exception as exc:  # noqa: BLE001 - never lose the rest of the output
                 print(f"warning: problem outputs failed: {exc}", file=sys.stderr)
-        extra = {**dmg, **sim.meta.get("summary_extra", {}), **post, **(extra or {})}
+        extra = {**dmg, **sim.summary_extra, **post, **(extra or {})}
         self._close_files(error)
         write_summary(self.dir, res, error, extra, self.argv)
         try:

@@ -136,7 +136,7 @@ def build(res):
     sim.meta["impact_time_us"] = impact_time_us(res)
     sim.meta["spall_body"] = "target"
     sim.meta["plot_gauges"] = plot_gauges
-    sim.meta["gauge_specs"] = gauge_specs
+    sim.gauge_specs = gauge_specs
     return sim
 
 

@@ -210,13 +210,13 @@ def build(res):
     sig = res["damage.spall_strength"]
     tau = res["ring.flaw_scatter"] * sig / max(4.0 / 3.0 * Ep * rate, 1e-300)
     x_mott = math.sqrt(2.0 * sig * tau / (rho * rate))
-    sim.meta["summary_extra"] = dict(strain_rate_per_s=rate * 1e6, grady_fragment_size_mm=10 * s,
-                                     grady_fragments=2 * math.pi * R / s, mott_time_us=tau,
-                                     mott_fragment_size_mm=10 * 2 * x_mott,
-                                     mott_fragments=2 * math.pi * R / (2 * x_mott) if x_mott > 0 else None)
+    sim.summary_extra = dict(strain_rate_per_s=rate * 1e6, grady_fragment_size_mm=10 * s,
+                             grady_fragments=2 * math.pi * R / s, mott_time_us=tau,
+                             mott_fragment_size_mm=10 * 2 * x_mott,
+                             mott_fragments=2 * math.pi * R / (2 * x_mott) if x_mott > 0 else None)
     sim.meta["plot_gauges"] = plot_gauges
     sim.meta["plot_damage"] = plot_damage
-    sim.meta["gauge_specs"] = gauge_specs
+    sim.gauge_specs = gauge_specs
     return sim
 
 

@@ -65,7 +65,7 @@ import math
 
 import numpy as np
 
-from ..builder import Body, assemble
+from ..builder import Body, ReferenceUpdate, assemble
 from ..config import ConfigError, Key
 from ..output.plots import plot_profile
 from ..sph.ghosts import SymmetryPlane
@@ -161,13 +161,14 @@ def build(res):
     walls = [(np.zeros(3), np.array([0.0, 0.0, 1.0]))]
     sim = assemble([body], mats, symmetry_planes=planes, walls=walls, gauges=gauges, **kw)
     sim.meta["impact_time_us"] = 0.0
-    sim.meta["reference_update"] = float(res["taylor.reference_update"])
-    sim.meta["reference_update_dt"] = float(res["taylor.reference_update_dt"])
+    threshold = float(res["taylor.reference_update"])
+    sim.reference_update = ReferenceUpdate(threshold, float(res["taylor.reference_update_dt"])) \
+        if threshold else None
     sim.meta["top_layer"] = top
     sim.meta["rod_mm"] = (10.0 * R, 10.0 * L)
-    sim.meta["summary_extra"] = {"spacing_mm": 10.0 * spacing, "reference": dict(REFERENCE)}
-    sim.meta["post"] = post
-    sim.meta["gauge_specs"] = gauge_specs
+    sim.summary_extra = {"spacing_mm": 10.0 * spacing, "reference": dict(REFERENCE)}
+    sim.post = post
+    sim.gauge_specs = gauge_specs
     return sim
 
 

@@ -480,7 +480,7 @@ def initial_energy(sim: CoupledSimulation) -> float:
     m = np.asarray(sim.ul.geom.mass)
     e_ul = 0.5 * float(np.sum(m[:, None] * np.asarray(st.v) ** 2)) + float(
         np.sum(m / np.asarray(sim.ul.geom.rho0) * np.asarray(st.E)))
-    return e_ul + float(sim.tl.meta.get("initial_energy", 0.0))
+    return e_ul + float(sim.tl.initial_energy)
 
 
 def _reallocate(sim: CoupledSimulation, start: CoupledCarry, new: CoupledCarry):

@@ -150,8 +150,9 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     next_ckpt = (math.floor(float(carry.state.t) / checkpoint_every + 1e-9) + 1) * checkpoint_every \
         if checkpoint_every > 0 else math.inf
     # updated reference configuration (jaxsph.sph.rereference; off unless the problem sets it)
-    update = float(sim.meta.get("reference_update", 0.0) or 0.0)
-    update_every = max(1, int(round(float(sim.meta.get("reference_update_dt", 1.0)) / (n_inner * dt))))
+    ru = sim.reference_update
+    update = float(ru.threshold) if ru is not None else 0.0
+    update_every = max(1, int(round(float(ru.interval_us if ru is not None else 1.0) / (n_inner * dt))))
     t0 = time.perf_counter()
     steps0, first = int(carry.step), None  # first: (wall, step) at the end of the first chunk
     with _Stop() if handle_signals else contextlib.nullcontext() as stop:
@@ -290,12 +291,11 @@ def _result(sim, recs, wall, jit_s, reallocs):
 
 
 def _initial_energy_from(sim):
-    return float(sim.meta.get("initial_energy", 0.0))
+    return float(sim.initial_energy)
 
 
 def _body_of(sim, i):
-    for b in sim.meta.get("bodies", []):
-        a, z = b["slice"]
+    for name, a, z in sim.body_ranges():
         if a <= i < z:
-            return f"{b['name']} particle {i - a}, X = {np.asarray(sim.geom.X[i]).round(6).tolist()} cm"
+            return f"{name} particle {i - a}, X = {np.asarray(sim.geom.X[i]).round(6).tolist()} cm"
     return "?"
