@@ -42,6 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..sph.ghosts import exchange
 from .growth import AbstractGrowthLaw, BondFields, pow23
 from .initiation import AbstractTraction
 
@@ -114,7 +115,7 @@ class CochranBannerNonlocal(AbstractGrowthLaw):
         # every bond's stretch rate, damaged or not, so a crack's opening is
         # seen after (1 - D) has removed the bond from its particles' F
         wdot_p = self.opening_rate(b)
-        wdot_h = wdot_p if b.halo is None else jnp.concatenate([wdot_p, b.halo.exchange(wdot_p)])
+        wdot_h = exchange(wdot_p, b)  # [own; halo] in one shard (BondFields.halo)
         wdot = 0.5 * (wdot_p[:, None] + jnp.concatenate([wdot_h, wdot_h[b.ghost_src]])[b.nbr])
         S = S + g * wdot * b.dt
         D = D + g * b.dt * pow23(wdot / b.c, width) * b.c / self.d_crit

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from ..solvers.tlsph import at_bonds, partner_values
-from ..sph.ghosts import extend_scalar, extend_vector
+from ..sph.ghosts import extend_scalar, extend_vector, halo_of
 from .area import AbstractArea, NormalisedArea
 from .base import AbstractDamage, BondWeights, broken, lost_particles
 from .breaks import AbstractBreakCriterion, NoBreak
@@ -155,7 +155,7 @@ class BondDamage(AbstractDamage):
         return BondFields(l=l, lprev=lprev, dl=jnp.maximum(l - lprev, 0.0), dt=dt, V=V, Ve=extend_scalar(V, geom),
                           trd=trd, trde=extend_scalar(trd, geom), A=self.area.of(geom, st.D.shape), c=c,
                           nbr=geom.nbr, mask=geom.mask, w0=geom.w0, V0e=geom.V0, spacing=geom.spacing[: static.n],
-                          ghost_src=geom.ghost_src, halo=getattr(geom, "halo", None))
+                          ghost_src=geom.ghost_src, halo=halo_of(geom))
 
 
 def connectivity(D, geom):

@@ -7,6 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..sph.ghosts import halo_of
 from .eos.base import AbstractEOS
 from .strength.base import AbstractStrength
 from .thermal import Thermal
@@ -42,7 +43,7 @@ class Material(eqx.Module):
 def body_material(geom):
     """``[N]`` material index per row in one shard of an explicit-halo run
     (:mod:`jaxsph.halo`: a slab may cut a body), else ``None``."""
-    h = getattr(geom, "halo", None)
+    h = halo_of(geom)
     return None if h is None else h.mat
 
 

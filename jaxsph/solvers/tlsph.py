@@ -28,6 +28,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..sph.ghosts import exchange
 from ..sph.linalg import det, matvec, safe_inverse
 
 __all__ = [
@@ -160,8 +161,7 @@ def partner_values(a, geom):
     """``a[partner_row, partner_slot]``: the value at the bond's other copy,
     for a per-bond array ``a [N, K, ...]`` (one gather by a flat index; the
     bond table's indices are in bounds, padding included)."""
-    if getattr(geom, "halo", None) is not None:  # one shard (jaxsph.halo): partner rows index [own; halo]
-        a = jnp.concatenate([a, geom.halo.exchange(a)])
+    a = exchange(a, geom)  # one shard (jaxsph.halo): partner rows index [own; halo]
     n, k = a.shape[:2]
     idx_t = geom.partner_row.dtype if n * k < 2**31 else jnp.int64
     flat = geom.partner_row.astype(idx_t) * k + geom.partner_slot.astype(idx_t)

@@ -14,7 +14,8 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["SymmetryPlane", "GhostSet", "make_ghosts", "no_ghosts", "extend_scalar", "extend_vector", "extend_tensor", "extended_positions"]
+__all__ = ["SymmetryPlane", "GhostSet", "make_ghosts", "no_ghosts", "extend_scalar", "extend_vector", "extend_tensor",
+           "extended_positions", "halo_of", "exchange"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,34 +69,43 @@ def no_ghosts(d: int) -> GhostSet:
     return GhostSet(np.zeros(0, int), np.ones((0, d)), np.zeros((0, d)), np.zeros((0, d)))
 
 
-def _with_halo(a, geom):
-    """In one shard of an explicit-halo run (``geom.halo``, :mod:`jaxsph.halo`):
-    ``[own; halo]`` rows, the halo exchanged; otherwise ``a`` itself."""
-    h = getattr(geom, "halo", None)
+def halo_of(geom):
+    """The halo-exchange strategy of ``geom`` (a geometry, or any view of one
+    with a ``halo`` field): one shard's :class:`~jaxsph.collectives.Halo` in
+    an explicit-halo run (:mod:`jaxsph.halo`), ``None`` unsharded or under
+    GSPMD (and for views without the field, e.g. the set-up's row chunks).
+    The one place that reads the field: physics modules call this module."""
+    return getattr(geom, "halo", None)
+
+
+def exchange(a, geom):
+    """In one shard of an explicit-halo run (:func:`halo_of` set): ``[own;
+    halo]`` rows of a per-row array, the halo exchanged; otherwise ``a``."""
+    h = halo_of(geom)
     return a if h is None else jnp.concatenate([a, h.exchange(a)])
 
 
 def extend_scalar(a, geom):
     """``[N] -> [Ne]``: append ghost copies."""
-    a = _with_halo(a, geom)
+    a = exchange(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src]])
 
 
 def extend_vector(a, geom):
     """``[N, d] -> [Ne, d]``: ghosts carry the reflected vector ``R a``."""
-    a = _with_halo(a, geom)
+    a = exchange(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src] * geom.ghost_sign])
 
 
 def extend_tensor(a, geom):
     """``[N, d, d] -> [Ne, d, d]``: ghosts carry ``R a R``."""
     sg = geom.ghost_sign
-    a = _with_halo(a, geom)
+    a = exchange(a, geom)
     return jnp.concatenate([a, a[geom.ghost_src] * sg[:, :, None] * sg[:, None, :]])
 
 
 def extended_positions(x, geom):
-    if geom.ghost_src.shape[0] == 0 and getattr(geom, "halo", None) is None:
+    if geom.ghost_src.shape[0] == 0 and halo_of(geom) is None:
         return x
-    x = _with_halo(x, geom)
+    x = exchange(x, geom)
     return jnp.concatenate([x, x[geom.ghost_src] * geom.ghost_sign + geom.ghost_offset])

@@ -38,7 +38,7 @@ from ..materials.point import MaterialPoint
 from ..materials.thermal import plastic_work
 from ..solvers import tlsph
 from ..sph import neighbours as _nb
-from ..sph.ghosts import extend_scalar, extend_vector, extended_positions
+from ..sph.ghosts import extend_scalar, extend_vector, extended_positions, halo_of
 from ..sph.linalg import det, deviator, inv, von_mises
 from ..state import Carry
 from .checks import check
@@ -140,7 +140,7 @@ def forces(st, bw, clist, params, geom, static):
     f_damp = jnp.zeros_like(x)
     pe = jnp.zeros((), st.u.dtype)
     active = pair_pe = None
-    if static.contact and getattr(geom, "halo", None) is not None:  # one shard (jaxsph.halo)
+    if static.contact and halo_of(geom) is not None:  # one shard (jaxsph.halo)
         fs, fd, pe_c, clist, active, pair_pe = _halo_contact_forces(st, bw, clist, params, geom, static, x)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     elif static.contact:
