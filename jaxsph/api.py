@@ -238,7 +238,7 @@ def _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_
         start = (carry, done, recs)
     if out is not None and force and _resume is None:
         clear_out(out)
-    if hasattr(mod, "simulate"):  # updated-Lagrangian problems write their own run directory
+    if mod.KIND == "ul":  # updated-Lagrangian problems write their own run directory
         return mod.simulate(sim, res, out, config_toml(cfg), argv)[0]
     args = (sim, res["run.t_end"], res["run.output_dt"])
     kw = dict(chunk_steps=res["run.chunk_steps"], progress=progress, handle_signals=handle_signals)
@@ -304,7 +304,7 @@ def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, h
             if path not in RESUME_KEYS:
                 raise C.ConfigError(f"--resume: {path} cannot change in a resumed run (only {', '.join(RESUME_KEYS)})")
             cfg = set_config(cfg, path, value)
-        if hasattr(get_problem(cfg.get("problem", "panov")), "simulate"):
+        if get_problem(cfg.get("problem", "panov")).KIND == "ul":
             raise C.ConfigError(f"--resume: problem {cfg.get('problem')!r} (updated-Lagrangian) writes no checkpoint")
         if float(resolve_config(cfg).get("taylor.reference_update", 0.0) or 0.0) > 0:
             raise C.ConfigError("--resume: a run with taylor.reference_update > 0 re-bonds as it goes, and its "

@@ -43,6 +43,7 @@ from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, p
                         write_outputs)
 
 DESCRIPTION = "1-D Comp B detonation lit at a rigid wall: CJ state, front speed, Taylor wave (UL-SPH)"
+KIND = "ul"  # its own simulate() runs it and writes its run directory
 
 SCHEMA = {
     **{**UL_RUN_SCHEMA, "run.t_end": Key(10.0, "us", "time", "end time of the run", positive=True)},

@@ -117,6 +117,7 @@ from .ring import _with_flaws
 from .ul_common import pyplot
 
 DESCRIPTION = "Mock–Holt: Comp B in an ARMCO-iron cylinder (2-D cross-section): UL products + fracturing TL case"
+KIND = "ul"  # its own simulate() runs it and writes its run directory
 
 CASE = "armco_iron"
 HE = "comp_b"

@@ -34,6 +34,7 @@ from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, buil
                      material_schema, materials_from)
 
 DESCRIPTION = "Panov (2006) Cu plate impact: 5 mm flyer at 304 m/s, 10 mm target, 12 mm PMMA window"
+KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
 MATERIAL_NAMES = ("ofhc_copper", "pmma")
 

@@ -86,6 +86,7 @@ from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, buil
                      material_schema, materials_from)
 
 DESCRIPTION = "2-D plane-strain expanding copper ring: fragmentation and fragment counts"
+KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
 MATERIAL_NAMES = ("ofhc_copper",)
 

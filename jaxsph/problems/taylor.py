@@ -72,6 +72,7 @@ from ..sph.ghosts import SymmetryPlane
 from .common import CONTACT_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from, material_schema, materials_from
 
 DESCRIPTION = "Taylor bar: 3.2 x 32.4 mm copper rod onto a rigid frictionless wall at 227 m/s (3-D quarter)"
+KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
 MATERIAL_NAMES = ("taylor_copper",)
 

@@ -42,6 +42,7 @@ from .ul_common import (EXPLOSIVES, UL_RUN_SCHEMA, UL_SPH_SCHEMA, front_speed, p
                         write_outputs)
 
 DESCRIPTION = "22 cm TNT cube lit at its centre (octant, symmetry planes): lighting times, P_CJ (UL-SPH)"
+KIND = "ul"  # its own simulate() runs it and writes its run directory
 
 SCHEMA = {
     **{**UL_RUN_SCHEMA, "run.t_end": Key(12.0, "us", "time", "end time of the run", positive=True),
