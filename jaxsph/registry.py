@@ -27,8 +27,8 @@ __all__ = ["DAMAGE_LAWS", "TRACTIONS", "GATES", "AREAS", "BREAKS", "SOFTENINGS",
 DAMAGE_LAWS = {
     "none": None,
     "linear": lambda r, f: dmg.Linear(steps_to_failure=f(r["damage.steps_to_failure"])),
-    "cochran-banner": lambda r, f: dmg.CochranBanner(d_crit=f(r["damage.d_crit"]),
-                                                     particle_volume=r["damage.volume"] == "particles"),
+    "cochran-banner": lambda r, f: (dmg.CochranBannerParticles if r["damage.volume"] == "particles"
+                                    else dmg.CochranBanner)(d_crit=f(r["damage.d_crit"])),
     "cochran-banner-volume": lambda r, f: dmg.CochranBannerVolume(d_crit=f(r["damage.d_crit"])),
     "cochran-banner-thesis": lambda r, f: dmg.CochranBannerThesis(d_crit=f(r["damage.d_crit"])),
     "cochran-banner-total": lambda r, f: dmg.CochranBannerTotal(d_crit=f(r["damage.d_crit"])),
@@ -50,8 +50,8 @@ AREAS = {"normalised": lambda r, f: dmg.NormalisedArea(), "interaction": lambda 
          "constant": lambda r, f: dmg.ConstantArea(value=f(r["damage.constant_area"]))}
 # damage.break
 BREAKS = {"none": lambda r, f: dmg.NoBreak(), "maximum": lambda r, f: dmg.MaximumDamage(),
-          "bond-break-1": lambda r, f: dmg.BondBreak(variant=1), "bond-break-2": lambda r, f: dmg.BondBreak(variant=2),
-          "bond-break-3": lambda r, f: dmg.BondBreak(variant=3),
+          "bond-break-1": lambda r, f: dmg.BondBreak1(), "bond-break-2": lambda r, f: dmg.BondBreak2(),
+          "bond-break-3": lambda r, f: dmg.BondBreak3(),
           "angular": lambda r, f: dmg.Angular(theta=f(math.radians(r["damage.theta"])))}
 # damage.softening
 SOFTENINGS = {"connectivity": lambda r, f: dmg.Connectivity(), "stress": lambda r, f: dmg.StressSoftening(),

@@ -121,3 +121,16 @@ def test_build_fills_the_typed_fields():
         assert key not in sim.meta, key
     assert [(n, a, z) for n, a, z in sim.body_ranges()] == [(b["name"],) + tuple(b["slice"])
                                                              for b in sim.meta["bodies"]]
+
+
+def test_model_switches_are_classes():
+    """``damage.break = bond-break-N`` and ``damage.volume`` pick classes, not a switch inside one."""
+    from jaxsph import damage as dmg
+    from jaxsph import registry
+
+    for k, cls in ((1, dmg.BondBreak1), (2, dmg.BondBreak2), (3, dmg.BondBreak3)):
+        c = registry.BREAKS[f"bond-break-{k}"]({}, float)
+        assert type(c) is cls and c.variant == k and isinstance(c, dmg.BondBreak)
+    law = registry.DAMAGE_LAWS["cochran-banner"]
+    assert type(law({"damage.volume": "bond", "damage.d_crit": 7e-4}, float)) is dmg.CochranBanner
+    assert type(law({"damage.volume": "particles", "damage.d_crit": 7e-4}, float)) is dmg.CochranBannerParticles

@@ -13,18 +13,19 @@
 from .area import ConstantArea, InteractionArea, NormalisedArea, normalised_area
 from .averaging import CochranBannerNonlocal, NonlocalTraction, nonlocal_mean, nonlocal_weights
 from .base import AbstractDamage, BondWeights, NoDamage, broken, lost_particles, particle_damage
-from .breaks import Angular, BondBreak, MaximumDamage, NoBreak
+from .breaks import Angular, BondBreak, BondBreak1, BondBreak2, BondBreak3, MaximumDamage, NoBreak
 from .fragments import find_fragments, first_break_plane, fragments_of, mott_curve
-from .growth import (CochranBanner, CochranBannerThesis, CochranBannerTotal, CochranBannerVolume, Linear, ModA,
-                     ModB)
+from .growth import (CochranBanner, CochranBannerParticles, CochranBannerThesis, CochranBannerTotal,
+                     CochranBannerVolume, Linear, ModA, ModB)
 from .initiation import FlagGate, MeanStressTraction, NormalTraction, ThesisTraction, TractionGate
 from .model import BondDamage
 from .softening import Connectivity, ReferenceSoftening, StressSoftening
 
 __all__ = ["AbstractDamage", "NoDamage", "BondDamage", "BondWeights", "broken", "lost_particles", "particle_damage",
            "find_fragments", "first_break_plane", "fragments_of", "mott_curve",
-           "Linear", "CochranBanner", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
+           "Linear", "CochranBanner", "CochranBannerParticles", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
            "ModB", "NormalTraction", "ThesisTraction", "MeanStressTraction", "FlagGate", "TractionGate", "NormalisedArea",
-           "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "Angular",
+           "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "BondBreak1",
+           "BondBreak2", "BondBreak3", "Angular",
            "Connectivity", "StressSoftening", "ReferenceSoftening", "CochranBannerNonlocal", "NonlocalTraction",
            "nonlocal_mean", "nonlocal_weights"]

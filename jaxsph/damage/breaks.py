@@ -6,9 +6,10 @@ equal (max over the pair):
 - :class:`NoBreak` (default);
 - :class:`MaximumDamage`: every bond on one side of a particle (sign of
   ``n·x̂``) takes that side's maximum damage;
-- :class:`BondBreak` ``variant`` 1/2/3 (1-D neighbour ordering): per side,
-  the 1st and 2nd neighbours by reference distance; BB1: 1st broken → 2nd
-  broken; BB2: 2nd → 1st; BB3: either → both;
+- :class:`BondBreak1` / :class:`BondBreak2` / :class:`BondBreak3` (1-D
+  neighbour ordering; :class:`BondBreak` their base): per side, the 1st and
+  2nd neighbours by reference distance; BB1: 1st broken → 2nd broken; BB2:
+  2nd → 1st; BB3: either → both;
 - :class:`Angular`: a broken bond breaks every bond of the particle within
   the cone ``θ_D/2`` of it (``theta`` the full cone angle, rad).
 """
@@ -16,12 +17,14 @@ equal (max over the pair):
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-__all__ = ["AbstractBreakCriterion", "NoBreak", "MaximumDamage", "BondBreak", "Angular"]
+__all__ = ["AbstractBreakCriterion", "NoBreak", "MaximumDamage", "BondBreak", "BondBreak1", "BondBreak2", "BondBreak3",
+           "Angular"]
 
 
 class AbstractBreakCriterion(eqx.Module):
@@ -47,11 +50,14 @@ class MaximumDamage(AbstractBreakCriterion):
 
 
 class BondBreak(AbstractBreakCriterion):
-    variant: int = eqx.field(static=True)  # 1, 2 or 3 (1-D only)
+    """The bond-break criteria (1-D only): a subclass says which of a side's
+    1st and 2nd neighbour bonds a broken one breaks (:meth:`hits`)."""
 
-    def __check_init__(self):
-        if self.variant not in (1, 2, 3):
-            raise ValueError(f"bond-break variant {self.variant}: expected 1, 2 or 3")
+    variant: ClassVar[int]  # 1, 2 or 3 (messages)
+
+    @abc.abstractmethod
+    def hits(self, b1, b2):
+        """``(hit1, hit2)``: break the 1st / 2nd bond, given ``b1`` / ``b2`` broken."""
 
     def check(self, dim: int) -> None:
         if dim != 1:
@@ -70,11 +76,37 @@ class BondBreak(AbstractBreakCriterion):
             ok2 = jnp.isfinite(jnp.min(rs2, axis=1))
             b1 = (D[rows, k1] >= 1.0) & ok2
             b2 = (D[rows, k2] >= 1.0) & ok2
-            hit2 = b1 if self.variant != 2 else jnp.zeros_like(b1)
-            hit1 = b2 if self.variant != 1 else jnp.zeros_like(b2)
+            hit1, hit2 = self.hits(b1, b2)
             out = out.at[rows, k2].set(jnp.where(hit2, 1.0, out[rows, k2]))
             out = out.at[rows, k1].set(jnp.where(hit1, 1.0, out[rows, k1]))
         return jnp.where(geom.mask, out, 0.0)
+
+
+class BondBreak1(BondBreak):
+    """BB1: the 1st bond broken breaks the 2nd."""
+
+    variant: ClassVar[int] = 1
+
+    def hits(self, b1, b2):
+        return jnp.zeros_like(b2), b1
+
+
+class BondBreak2(BondBreak):
+    """BB2: the 2nd bond broken breaks the 1st."""
+
+    variant: ClassVar[int] = 2
+
+    def hits(self, b1, b2):
+        return b2, jnp.zeros_like(b1)
+
+
+class BondBreak3(BondBreak):
+    """BB3: either broken breaks both."""
+
+    variant: ClassVar[int] = 3
+
+    def hits(self, b1, b2):
+        return b2, b1
 
 
 class Angular(AbstractBreakCriterion):

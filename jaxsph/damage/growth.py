@@ -25,7 +25,7 @@ relative width (``None``: hard).
       dD_ij/dt = (ẇ_ij / c̄_ij)^{2/3} · c̄_ij / D_crit
 
   with ``dV_ij/dt = ½(V_i + V_j) l̇_ij / l_ij`` (the bond's own opening) or,
-  with ``particle_volume``, ``½(V_i tr d_i + V_j tr d_j)`` (the thesis' dV),
+  in :class:`CochranBannerParticles`, ``½(V_i tr d_i + V_j tr d_j)`` (the thesis' dV),
   ``A_ij`` the normalised area and ``c̄`` the bond's mean longitudinal sound
   speed.
 
@@ -53,7 +53,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-__all__ = ["BondFields", "AbstractGrowthLaw", "Linear", "CochranBanner", "CochranBannerVolume",
+__all__ = ["BondFields", "AbstractGrowthLaw", "Linear", "CochranBanner", "CochranBannerParticles", "CochranBannerVolume",
            "CochranBannerThesis", "CochranBannerTotal", "ModA", "ModB", "POW_SCALE", "pow23"]
 
 POW_SCALE = 1e-3  # the smooth 2/3 power's offset is POW_SCALE * width
@@ -125,22 +125,41 @@ class Linear(AbstractGrowthLaw):
         return D + g * (1.0 / self.steps_to_failure), S
 
 
-class CochranBanner(AbstractGrowthLaw):
-    d_crit: jax.Array  # cm
-    particle_volume: bool = eqx.field(static=True, default=False)  # dV from the particles' tr d (thesis)
+class _CochranBannerRate(AbstractGrowthLaw):
+    """The rate form of Cochran–Banner; a subclass gives the bond's volume
+    rate ``dV/dt`` (:meth:`volume_rate`) and the field ``d_crit`` (cm)."""
+
+    @abc.abstractmethod
+    def volume_rate(self, b):
+        """``dV/dt [N, K]`` of every bond."""
 
     def grow(self, g, D, S, b, width):
         # rate form: dD/dt = (w'/c)^{2/3} c / D_crit with w' = dV/dt / A the
         # void-opening rate; = the thesis' per-step increment taken over the
         # fixed time τ = D_crit / c instead of Δt (see module docstring)
-        if self.particle_volume:
-            dVr = 0.5 * (b.V[:, None] * b.trd[:, None] + b.Ve[b.nbr] * b.trde[b.nbr])
-        else:
-            dVr = 0.5 * (b.V[:, None] + b.Ve[b.nbr]) * b.dl / (b.lprev * b.dt)
+        dVr = self.volume_rate(b)
         wdot = jnp.maximum(dVr / b.A, 0.0)
         S = S + g * wdot * b.dt
         D = D + g * b.dt * pow23(wdot / b.c, width) * b.c / self.d_crit
         return D, S
+
+
+class CochranBanner(_CochranBannerRate):
+    """``damage.volume = "bond"`` (default): ``dV/dt`` from the bond's stretch rate."""
+
+    d_crit: jax.Array  # cm
+
+    def volume_rate(self, b):
+        return 0.5 * (b.V[:, None] + b.Ve[b.nbr]) * b.dl / (b.lprev * b.dt)
+
+
+class CochranBannerParticles(_CochranBannerRate):
+    """``damage.volume = "particles"``: ``dV/dt`` from the particles' ``tr d`` (the thesis' dV)."""
+
+    d_crit: jax.Array  # cm
+
+    def volume_rate(self, b):
+        return 0.5 * (b.V[:, None] * b.trd[:, None] + b.Ve[b.nbr] * b.trde[b.nbr])
 
 
 class CochranBannerVolume(AbstractGrowthLaw):
