@@ -91,7 +91,9 @@ class Simulation:
     and the error record.  The fields below ``meta`` steer the run and its
     output: ``reference_update`` (``None``: total Lagrangian), the problem's
     ``post(out_dir, res) -> dict`` hook and ``summary_extra`` entries, its
-    ``gauge_specs`` (tables for the run's config), the ``initial_energy``
+    ``gauge_specs`` (tables for the run's config), its own ``plot_gauges`` /
+    ``plot_damage`` (``None``: :mod:`jaxsph.output.plots`' own), the
+    ``spall_body`` whose first break plane is reported, the ``initial_energy``
     (kinetic + internal, the energy balance's zero) and ``sharding`` (a
     :class:`jaxsph.parallel.Sharding`; ``None`` unsharded).  ``meta`` is
     free-form provenance for output: nothing branches on it."""
@@ -108,6 +110,9 @@ class Simulation:
     post: object = None  # callable (out_dir, res) -> dict, or None
     gauge_specs: dict = dataclasses.field(default_factory=dict)
     summary_extra: dict = dataclasses.field(default_factory=dict)
+    plot_gauges: object = None  # callable (out_dir, res), or None
+    plot_damage: object = None  # callable (out_dir, sim), or None
+    spall_body: str | None = None
     sharding: object = None  # jaxsph.parallel.Sharding, or None
 
     @property

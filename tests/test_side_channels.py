@@ -101,7 +101,8 @@ def test_simulation_fields_are_typed():
     from jaxsph.builder import ReferenceUpdate, Simulation
 
     fields = {f.name: f for f in dataclasses.fields(Simulation)}
-    for name in ("initial_energy", "reference_update", "post", "gauge_specs", "summary_extra", "sharding"):
+    for name in ("initial_energy", "reference_update", "post", "gauge_specs", "summary_extra", "sharding",
+                 "plot_gauges", "plot_damage", "spall_body"):
         assert name in fields, name
     ru = ReferenceUpdate(0.1, 2.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -116,8 +117,9 @@ def test_build_fills_the_typed_fields():
     sim = api.build(api.config_for("panov", run__dim=1, sph__spacing=0.5, run__t_end=0.1))
     assert sim.gauge_specs and sim.reference_update is None and sim.post is None
     assert sim.initial_energy == sim.meta["initial_energy"] > 0
+    assert sim.spall_body == "target" and callable(sim.plot_gauges) and sim.plot_damage is None
     for key in ("post", "gauge_specs", "summary_extra", "reference_update", "reference_update_dt", "partition",
-                "halo", "mesh"):
+                "halo", "mesh", "spall_body", "plot_gauges", "plot_damage"):
         assert key not in sim.meta, key
     assert [(n, a, z) for n, a, z in sim.body_ranges()] == [(b["name"],) + tuple(b["slice"])
                                                              for b in sim.meta["bodies"]]

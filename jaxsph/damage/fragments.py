@@ -82,9 +82,9 @@ def first_break_plane(sim, body: str = "target", axis: int = 0, window_us: float
     st = sim.carry.state
     g = sim.geom
     tb = np.asarray(st.t_break)
-    sl = [b["slice"] for b in sim.meta["bodies"] if b["name"] == body]
+    sl = [(a, z) for name, a, z in sim.body_ranges() if name == body]
     if not sl:
-        raise ValueError(f"no body {body!r}; bodies: {', '.join(b['name'] for b in sim.meta['bodies'])}")
+        raise ValueError(f"no body {body!r}; bodies: {', '.join(name for name, _, _ in sim.body_ranges())}")
     a, z = sl[0]
     tb = np.where(np.asarray(g.mask), tb, np.inf)[a:z]
     if not np.isfinite(tb).any():

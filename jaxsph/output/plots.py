@@ -2,16 +2,16 @@
 
 - ``gauges.png``: the gauges against time, one panel per unit (stress in
   GPa, compression positive, first), unless the problem draws its own
-  (``sim.meta["plot_gauges"]``: Panov's measured gauge on its own axis, the
+  (``sim.plot_gauges``: Panov's measured gauge on its own axis, the
   ring's radial velocity);
 - with damage, ``damage.png``: per-particle damage (fraction of bonds broken)
   against reference position at the end of the run, one line per body (the
   mean over each layer in 2-D/3-D), with the first break plane of the spall
-  body marked (the ring draws damage against angle, ``sim.meta["plot_damage"]``);
+  body marked (the ring draws damage against angle, ``sim.plot_damage``);
 - with fragments, ``fragments.png``: the cumulative number of fragments
   against mass (the Mott plot), pieces and debris apart;
 - for the Taylor bar, ``profile.png`` (:func:`plot_profile`, called by the
-  problem's ``meta["post"]``): the deformed outline against the reference
+  problem's ``sim.post``): the deformed outline against the reference
   dimensions.
 """
 
@@ -92,12 +92,12 @@ def plot_run(out_dir, res, fragments=None):
     """All plots of the run ``res`` into ``out_dir``; ``fragments`` is the
     final state's :class:`~jaxsph.damage.fragments.Fragments` (or None).  A
     problem chooses its own gauge and damage plots through
-    ``sim.meta["plot_gauges"]`` / ``sim.meta["plot_damage"]`` (same
-    signatures as :func:`plot_gauges` / :func:`plot_damage`)."""
-    meta = res.sim.meta
-    meta.get("plot_gauges", plot_gauges)(out_dir, res)
-    if has_damage(res.sim):
-        meta.get("plot_damage", plot_damage)(out_dir, res.sim)
+    ``sim.plot_gauges`` / ``sim.plot_damage`` (same signatures as
+    :func:`plot_gauges` / :func:`plot_damage`; ``None``: these)."""
+    sim = res.sim
+    (sim.plot_gauges or plot_gauges)(out_dir, res)
+    if has_damage(sim):
+        (sim.plot_damage or plot_damage)(out_dir, sim)
         if fragments is not None and fragments.n:
             plot_fragments(out_dir, res.sim, fragments)
 
@@ -157,13 +157,12 @@ def plot_damage(out_dir, sim):
     pd = particle_damage_np(sim.carry.state.D, sim.geom.mask)
     X = np.asarray(sim.geom.X)[:, 0] * 10.0
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for b in sim.meta["bodies"]:
-        a, z = b["slice"]
+    for name, a, z in sim.body_ranges():
         xs = np.unique(np.round(X[a:z], 9))
         # mean over each layer (2-D/3-D extrusions)
         lay = np.searchsorted(xs, np.round(X[a:z], 9))
-        ax.plot(xs, np.bincount(lay, weights=pd[a:z]) / np.bincount(lay), lw=1.2, label=b["name"])
-    body = sim.meta.get("spall_body")
+        ax.plot(xs, np.bincount(lay, weights=pd[a:z]) / np.bincount(lay), lw=1.2, label=name)
+    body = sim.spall_body
     if body is not None:
         x, t = first_break_plane(sim, body)
         if x is not None:

@@ -6,7 +6,7 @@ gauge peaks in output units (``gauges.<name>.peak_<unit>``, and
 error, the contact-list reallocations, the error message of a failed check
 (``null`` when none), the provenance (versions, git hash, device, command
 line, dtype); then, with damage, the damage and fragment entries of
-:func:`damage_summary`, then the problem's ``meta["summary_extra"]`` and the
+:func:`damage_summary`, then the problem's ``sim.summary_extra`` and the
 caller's ``extra``.
 """
 
@@ -109,7 +109,7 @@ def damage_summary(sim, fr):
            "mean_fragment_mass": float(mass.mean()),
            "mean_piece_mass": float(mass[pieces].mean()) if pieces.any() else None,
            "n_broken_bonds": int(np.sum((np.asarray(st.D) >= 1.0) & np.asarray(sim.geom.mask)) // 2)}
-    body = sim.meta.get("spall_body")
+    body = sim.spall_body
     if body is not None:
         x, t = first_break_plane(sim, body)
         out["spall_plane_mm"] = None if x is None else round(10.0 * x, 4)

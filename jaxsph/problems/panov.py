@@ -135,8 +135,8 @@ def build(res):
     region = np.concatenate([np.full(len(b.X), b.name in chosen) for b in bodies])
     sim = assemble(bodies, mats, symmetry_planes=planes, gauges=gauges, damage_region=region, **builder_kwargs(res))
     sim.meta["impact_time_us"] = impact_time_us(res)
-    sim.meta["spall_body"] = "target"
-    sim.meta["plot_gauges"] = plot_gauges
+    sim.spall_body = "target"
+    sim.plot_gauges = plot_gauges
     sim.gauge_specs = gauge_specs
     return sim
 

@@ -215,8 +215,8 @@ def build(res):
                              grady_fragments=2 * math.pi * R / s, mott_time_us=tau,
                              mott_fragment_size_mm=10 * 2 * x_mott,
                              mott_fragments=2 * math.pi * R / (2 * x_mott) if x_mott > 0 else None)
-    sim.meta["plot_gauges"] = plot_gauges
-    sim.meta["plot_damage"] = plot_damage
+    sim.plot_gauges = plot_gauges
+    sim.plot_damage = plot_damage
     sim.gauge_specs = gauge_specs
     return sim
 
