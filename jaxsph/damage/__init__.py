@@ -23,7 +23,8 @@ from .softening import Connectivity, ReferenceSoftening, StressSoftening
 
 __all__ = ["AbstractDamage", "NoDamage", "BondDamage", "BondWeights", "broken", "lost_particles", "particle_damage",
            "find_fragments", "first_break_plane", "fragments_of", "mott_curve",
-           "Linear", "CochranBanner", "CochranBannerParticles", "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA",
+           "Linear", "CochranBanner", "CochranBannerParticles", "CochranBannerVolume", "CochranBannerThesis",
+           "CochranBannerTotal", "ModA",
            "ModB", "NormalTraction", "ThesisTraction", "MeanStressTraction", "FlagGate", "TractionGate", "NormalisedArea",
            "InteractionArea", "ConstantArea", "normalised_area", "NoBreak", "MaximumDamage", "BondBreak", "BondBreak1",
            "BondBreak2", "BondBreak3", "Angular",

@@ -53,8 +53,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-__all__ = ["BondFields", "AbstractGrowthLaw", "Linear", "CochranBanner", "CochranBannerParticles", "CochranBannerVolume",
-           "CochranBannerThesis", "CochranBannerTotal", "ModA", "ModB", "POW_SCALE", "pow23"]
+__all__ = ["BondFields", "AbstractGrowthLaw", "Linear", "CochranBanner", "CochranBannerParticles",
+           "CochranBannerVolume", "CochranBannerThesis", "CochranBannerTotal", "ModA", "ModB", "POW_SCALE", "pow23"]
 
 POW_SCALE = 1e-3  # the smooth 2/3 power's offset is POW_SCALE * width
 
