@@ -97,6 +97,7 @@ class Geometry(eqx.Module):
     u_ref: jax.Array | None = None  # [N, d] cm, displacement at the last update
     V00: jax.Array | None = None  # [N] original reference volumes (the internal energy is per original volume)
     # --- explicit halos (None: unsharded or GSPMD; jaxsph.halo): one shard's view, extended arrays [own; halo; ghosts] ---
+    # the halo-exchange strategy (jaxsph.collectives.Halo), read only through jaxsph.sph.ghosts (halo_of, exchange)
     halo: object = None
 
 
