@@ -34,6 +34,7 @@ from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, buil
                      material_schema, materials_from)
 
 DESCRIPTION = "Panov (2006) Cu plate impact: 5 mm flyer at 304 m/s, 10 mm target, 12 mm PMMA window"
+KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
 MATERIAL_NAMES = ("ofhc_copper", "pmma")
 
@@ -134,9 +135,9 @@ def build(res):
     region = np.concatenate([np.full(len(b.X), b.name in chosen) for b in bodies])
     sim = assemble(bodies, mats, symmetry_planes=planes, gauges=gauges, damage_region=region, **builder_kwargs(res))
     sim.meta["impact_time_us"] = impact_time_us(res)
-    sim.meta["spall_body"] = "target"
-    sim.meta["plot_gauges"] = plot_gauges
-    sim.meta["gauge_specs"] = gauge_specs
+    sim.spall_body = "target"
+    sim.plot_gauges = plot_gauges
+    sim.gauge_specs = gauge_specs
     return sim
 
 

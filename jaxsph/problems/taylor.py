@@ -65,13 +65,14 @@ import math
 
 import numpy as np
 
-from ..builder import Body, assemble
+from ..builder import Body, ReferenceUpdate, assemble
 from ..config import ConfigError, Key
 from ..output.plots import plot_profile
 from ..sph.ghosts import SymmetryPlane
 from .common import CONTACT_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, builder_kwargs, gauges_from, material_schema, materials_from
 
 DESCRIPTION = "Taylor bar: 3.2 x 32.4 mm copper rod onto a rigid frictionless wall at 227 m/s (3-D quarter)"
+KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
 MATERIAL_NAMES = ("taylor_copper",)
 
@@ -161,13 +162,14 @@ def build(res):
     walls = [(np.zeros(3), np.array([0.0, 0.0, 1.0]))]
     sim = assemble([body], mats, symmetry_planes=planes, walls=walls, gauges=gauges, **kw)
     sim.meta["impact_time_us"] = 0.0
-    sim.meta["reference_update"] = float(res["taylor.reference_update"])
-    sim.meta["reference_update_dt"] = float(res["taylor.reference_update_dt"])
+    threshold = float(res["taylor.reference_update"])
+    sim.reference_update = ReferenceUpdate(threshold, float(res["taylor.reference_update_dt"])) \
+        if threshold else None
     sim.meta["top_layer"] = top
     sim.meta["rod_mm"] = (10.0 * R, 10.0 * L)
-    sim.meta["summary_extra"] = {"spacing_mm": 10.0 * spacing, "reference": dict(REFERENCE)}
-    sim.meta["post"] = post
-    sim.meta["gauge_specs"] = gauge_specs
+    sim.summary_extra = {"spacing_mm": 10.0 * spacing, "reference": dict(REFERENCE)}
+    sim.post = post
+    sim.gauge_specs = gauge_specs
     return sim
 
 
