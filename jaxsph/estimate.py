@@ -121,7 +121,7 @@ def _panov(res):
     per = {k.split(".")[0]: int(round(res[k] / dx)) for k in ("flyer.thickness", "target.thickness",
                                                                 "window.thickness")}
     for name, k in per.items():
-        if k < 1:
+        if k < 1 and res[name + ".thickness"] > 0:  # (a thickness of 0 is no body: window.thickness = 0)
             raise ConfigError(f"body {name!r} has no particle along x: {name}.thickness = {10 * res[name + '.thickness']:g}"
                               f" mm is less than half of sph.spacing = {10 * dx:g} mm")
     layers = sum(per.values())

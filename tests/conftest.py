@@ -70,6 +70,7 @@ SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mo
 # tests together (its module-scoped run is still set up once).
 LONG_FIRST = (
     "tests/test_calibration_fit.py::test_twin_fit_writes_outputs_and_finds_the_shift",
+    "tests/test_hostile_inputs.py::test_sigkill_at_random_moments_then_resume",
     "panov_damage_1d_0.1mm",
     "test_taylor::coarse",
     "tests/test_notebooks.py::test_notebook_executes[03_calibrate_spall.ipynb]",

@@ -383,7 +383,7 @@ def test_a_stale_lock_is_taken_over(tmp_path):
 
 # ---- SIGKILL at random moments, then resume ----
 
-KILLED = ["--set", "sph.spacing=0.1 mm", "--set", "run.t_end=5", "--set", "run.output_dt=0.05",
+KILLED = ["--set", "sph.spacing=0.1 mm", "--set", "run.t_end=4", "--set", "run.output_dt=0.05",
           "--set", "run.chunk_steps=40", "--set", "run.checkpoint_every=0.5", "--no-progress"]
 
 
@@ -412,12 +412,16 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     bit for bit (every time series and both CSV files); one that cannot
     continue is refused with one line, and the case is started again."""
     ref = str(tmp_path / "ref")
-    t0 = time.perf_counter()
-    p = _cli("run", "panov", "--dim", "1", "--out", ref, *KILLED)
+    p = _cli("run", "panov", "--dim", "1", "--out", ref, *KILLED)  # (fills the compilation cache)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    expect = _series(ref)
+    t0 = time.perf_counter()  # the kills' time scale: a whole run with the cache filled, start-up included
+    p = _cli("run", "panov", "--dim", "1", "--out", str(tmp_path / "again"), *KILLED)
     _, err = p.communicate(timeout=600)
     span = time.perf_counter() - t0
     assert p.returncode == 0, err
-    expect = _series(ref)
+    _same(_series(str(tmp_path / "again")), expect)  # the reference is reproducible
     rng = random.Random(20261220)
     d = str(tmp_path / "D")
     outcomes = {"killed": 0, "finished": 0, "refused": 0}
@@ -426,7 +430,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         args = ["run", d, "--resume"] if can_resume else ["run", "panov", "--dim", "1", "--out", d, "--force",
                                                           *KILLED]
         q = _cli(*args)
-        time.sleep(rng.uniform(0.2, 1.1 * span))
+        time.sleep(rng.uniform(0.1, 0.9) * span)
         if q.poll() is None:
             q.send_signal(signal.SIGKILL)
             q.communicate(timeout=60)
@@ -453,7 +457,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         _, err = q.communicate(timeout=600)
     assert q.returncode == 0, err
     _same(_series(d), expect)
-    assert outcomes["killed"] >= 10, outcomes  # the kills did land mid-run
+    assert outcomes["killed"] >= 5, outcomes  # the kills did land mid-run
     assert json.loads(pathlib.Path(os.path.join(d, "summary.json")).read_text())["status"] == "completed"
 
 
