@@ -1,4 +1,4 @@
-"""Calibration of jaxsph models against measured traces (see README).
+"""Calibration of jaxsph models against measured traces (docs/calibration.md).
 
 Modules: ``traces`` (load/validate/write stress traces), ``loss`` (C¹
 interpolant, time-shifted windowed trace loss), ``uncertainty`` (Laplace /

@@ -1,6 +1,6 @@
 """jaxsph — differentiable Total-Lagrangian SPH for metals under shock.
 
-Internal units: cm, g, µs (stress in Mbar).  See README.md.
+Internal units: cm, g, µs (stress in Mbar).  See README.md and the docs site (docs/).
 
 Precision is the caller's choice: importing jaxsph leaves JAX's
 ``jax_enable_x64`` flag alone; a float64 config (``run.dtype``, the default)

@@ -20,12 +20,12 @@ speeds, and from those the memory and the run time:
   damage code running (no bond breaking), float32 192 without damage (to
   10⁶ particles).  Bonds that break grow the contact list (5× in the
   deforming block), so the damage figure keeps the older, conservative
-  1000 B (README *Validation before a run*);
+  1000 B (docs/guide.md, *Size checks*);
 - **steps** = ``ceil(t_end / Δt)`` with ``Δt = cfl · spacing / c_L`` (the
   builder's rule) or ``run.dt``;
 - **run time** = ``N · K · steps`` / :data:`BOND_SLOT_STEPS_PER_S` (the
   work is per bond slot of a real particle; 3.1-6.1e6/s in the runs the
-  README times on its 2-core CPU — Panov 1-D and 3-D, the ring at 0.05 mm,
+  docs (benchmarks.md, *Problem run times*) time on a 2-core CPU — Panov 1-D and 3-D, the ring at 0.05 mm,
   the Taylor bar at 0.53 mm — so good to about 2×; compilation not included).
 
 A run whose peak exceeds :data:`MEMORY_FRACTION` of this machine's physical
@@ -281,7 +281,7 @@ def check_physics(res, schema):
 
 
 # Mock–Holt (products coupled to the case): peak RSS of whole runs with damage, 60 µs, float64
-# (README *Validation before a run*): 2-D 1.38 GB at 659 particles (4 mm), 1.82 GB at 2667
+# (docs/guide.md, *Size checks*): 2-D 1.38 GB at 659 particles (4 mm), 1.82 GB at 2667
 # (2 mm); 3-D 2.05 GB at 3489 (9.5 mm).  Intercept and per-particle slope of those points.
 _COUPLED_BASE_BYTES = 1.25e9
 _COUPLED_PEAK_PER_PARTICLE = {2: 220e3, 3: 215e3}

@@ -115,8 +115,8 @@ def default_halos(contact: str) -> str:
     """``"explicit"`` halos (:mod:`jaxsph.halo`) where they apply (the
     contact list's rows with their particles), else ``"gspmd"``: the
     explicit path equals the GSPMD one to round-off and used 2.2x and 8.8x
-    less CPU per warm run on 2 and 4 host devices (README *Devices and
-    ensembles*)."""
+    less CPU per warm run on 2 and 4 host devices (docs/benchmarks.md,
+    *Sharding*)."""
     return "explicit" if contact == "rows" else "gspmd"
 
 

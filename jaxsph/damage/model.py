@@ -174,7 +174,7 @@ def isolate(D, geom, fraction):
     A particle held by a few weakened bonds has a deformation gradient
     measured from those bonds alone; in the Mock–Holt break-up such
     particles were crushed and stretched (J 0.73–1.30) until the CFL check
-    stopped the 1 mm run (README *Mock–Holt*).  Isolating them makes them
+    stopped the 1 mm run (docs/problems.md, *Mock–Holt*).  Isolating them makes them
     lost particles (no strength, no tension, their last F kept) that
     interact by contact only — the particle analogue of a hydrocode's
     element erosion, but without removing mass or energy: the weights'

@@ -17,7 +17,7 @@ the force:
 - :class:`ReferenceSoftening`: the reference correction for every bond, so
   damage scales ``F - I``, ``Ḟ`` and the force alike (a particle held by a
   few damaged bonds does not measure the crack opening as its own strain;
-  README, *Fracture*, the ring).
+  docs/problems.md, *Ring*).
 """
 
 from __future__ import annotations

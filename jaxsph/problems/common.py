@@ -36,8 +36,8 @@ SPH_SCHEMA = {
     "sph.h_factor": Key(1.3, "", "dimensionless", "smoothing length h = h_factor * spacing", positive=True),
     "sph.kernel": Key("cubic", doc="smoothing kernel", choices=KERNELS, kind=str),
     "sph.correction": Key(True, doc="corrected kernel gradients (exact for linear fields)", kind=bool),
-    "sph.q1": Key(2.0, "", "dimensionless", "bulk viscosity, quadratic coefficient Q1 (DYNA FE default 1.5 rings in SPH; see README)", nonnegative=True),
-    "sph.q2": Key(0.5, "", "dimensionless", "bulk viscosity, linear coefficient Q2 (DYNA FE default 0.06 rings in SPH; see README)", nonnegative=True),
+    "sph.q1": Key(2.0, "", "dimensionless", "bulk viscosity, quadratic coefficient Q1 (DYNA FE default 1.5 rings in SPH; see docs/models.md)", nonnegative=True),
+    "sph.q2": Key(0.5, "", "dimensionless", "bulk viscosity, linear coefficient Q2 (DYNA FE default 0.06 rings in SPH; see docs/models.md)", nonnegative=True),
     "sph.hourglass": Key(0.0, "", "dimensionless", "Ganzenmüller hourglass control alpha (0 = off)", nonnegative=True),
     "sph.lock_transverse": Key(False, doc="constrain motion to x (reproduces the thesis' constrained 2-D/3-D runs)", kind=bool),
 }

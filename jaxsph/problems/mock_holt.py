@@ -37,12 +37,12 @@ z in 3-D (the planes push along x and y).  Without damage the quarter is the
 full run of the same packing to round-off (``tests/test_mock_holt.py``);
 with damage it imposes the mirror symmetry on the cracks (a flaw field
 folded into the quadrant), so its fragments are those of a mirror-symmetric
-ring.  Measured numbers: README *Mock–Holt*.
+ring.  Measured numbers: docs/problems.md, *Mock–Holt*.
 
 **Fracture model**: the default rate-form Cochran–Banner bond damage with
 the ring problem's settings ``damage.softening = reference``,
 ``contact.rest_length = at-damage``, ``damage.d_crit = 0.0007 cm`` and its
-seeded flaw field (20 % per 0.5 mm of arc; README *Fracture*), and the
+seeded flaw field (20 % per 0.5 mm of arc; docs/models.md, *Bond damage*), and the
 spall strength of iron.  The growth gate is the Panov default
 (``damage.growth = flag``), not the ring's ``traction``: here the reflected
 shock spalls the wall at mid-thickness before it stretches, and with the
@@ -60,7 +60,7 @@ invisible to ``F`` until its bonds broke; then ``J`` fell to 0.34 and the
 run stopped at 7.4 µs.  With ``α = 1`` the surface particles' misfit stays
 below 0.05 and the run passes 8 µs; at 1–4 mm, to 60 µs, the debris (pieces
 of fewer than 10 particles) falls from 44–89 % of the iron to 12–18 %
-(README *Mock–Holt*, *Hourglass control*).
+(docs/problems.md, *Mock–Holt*).
 The material database has no ARMCO spall strength; the default Σ = 1.5 GPa
 is of the order of the plate-impact spall strengths reported for ARMCO
 iron (Kanel, Razorenov & Utkin, in *High-Pressure Shock Compression of
@@ -162,7 +162,7 @@ SCHEMA = {
     **material_schema((CASE, HE)),
 }
 SCHEMA["run.dim"] = Key(2, doc="2 = plane-strain cross-section; 3 = the full cylinder lit at the detonator end "
-                        "(per-particle neighbour radii; README Mock–Holt for what is measured)", choices=(2, 3),
+                        "(per-particle neighbour radii; docs/problems.md, Mock–Holt, for what is measured)", choices=(2, 3),
                         kind=int)
 SCHEMA["run.t_end"] = Key(60.0, "us", "time", "end time of the run", positive=True)
 SCHEMA["run.output_dt"] = Key(0.25, "us", "time", "interval between records (and crack checks)", positive=True)

@@ -23,7 +23,7 @@ problem's default Σ is therefore 0.2 GPa, with a seeded flaw field
 by the present traction at both ends of a bond (``damage.growth =
 traction``: a crack's release arrests its neighbours) — a fracture-machinery
 test, not a copper calibration.  Three further settings are what make it
-run (README, *Fracture*, measured there):
+run (docs/problems.md, *Ring*, measured there):
 
 - ``damage.softening = reference``: the reference correction for every
   bond, so damage scales ``F − I``, ``Ḟ`` and the force alike.  With the

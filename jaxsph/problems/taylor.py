@@ -91,7 +91,7 @@ SCHEMA = {
     "taylor.reference_update": Key(0.3, "", "dimensionless",
                                    "update the TL-SPH reference configuration (re-bond from the current positions, "
                                    "jaxsph.sph.rereference) when a particle's principal stretch relative to it "
-                                   "reaches exp(±value); 0 = total Lagrangian (stops at 0.4 mm, README *Taylor bar*)",
+                                   "reaches exp(±value); 0 = total Lagrangian (stops at 0.4 mm, docs/problems.md *Taylor bar*)",
                                    nonnegative=True),
     "taylor.reference_update_dt": Key(1.0, "us", "time", "interval between checks of taylor.reference_update",
                                       positive=True),
@@ -103,8 +103,8 @@ SCHEMA["run.output_dt"] = Key(0.5, "us", "time", "interval between recorded outp
 SCHEMA["run.snapshots"] = Key(8, doc="number of full particle snapshots written to result.h5", kind=int,
                               nonnegative=True)
 SCHEMA["sph.spacing"] = Key(0.5333, "mm", "length", "particle spacing (6 rings across the radius; 0.4 mm stops on a "
-                           "CFL violation in the core at 33 µs, README *Taylor bar*)", positive=True)
-# numerics measured on this problem (README, *Taylor bar*): with the SPH bulk viscosity (2.0, 0.5)
+                           "CFL violation in the core at 33 µs, docs/problems.md *Taylor bar*)", positive=True)
+# numerics measured on this problem (docs/problems.md, *Taylor bar*): with the SPH bulk viscosity (2.0, 0.5)
 # or without hourglass control the flattened core near the axis goes unstable (CFL stops at 22-47 µs)
 SCHEMA["run.cfl"] = Key(0.15, "", "dimensionless", "Courant number (0.2 and 0.3 stop on CFL violations in the "
                         "flattened core at 0.8 mm)", positive=True)

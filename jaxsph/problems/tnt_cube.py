@@ -17,7 +17,7 @@ inside 0.47 D t.  A field sampled every ``spacing`` and smoothed over the
 kernel and the burn width (≈ 2–3 spacings) cannot hold the front's P_CJ
 until ``D t / spacing`` is in the hundreds; ``measure`` reports the peak
 together with the reference one spacing behind the front and the profile
-error between 0.5 and 0.8 D t (README, *Updated-Lagrangian SPH*).
+error between 0.5 and 0.8 D t (docs/validation.md, *Explosives and updated-Lagrangian SPH*).
 
 Outputs: ``summary.json``, ``history.csv``, ``lighting.png`` (t_L against
 r/D) and ``pressure.png`` (pressure against radius at ``t_end``, peak

@@ -324,7 +324,7 @@ def rates(st: ULState, nl, params: ULParams, geom: ULGeometry, static: ULStatic)
     hij = 0.5 * (st.h[:, None] + he[j])
     # kernel average ½(∇W(h_i) + ∇W(h_j)), not ∇W(h̄): with h jumping 8x at
     # the Sod contact, W(h̄) mixes supports and a uniform pressure pushes
-    # (Hernquist & Katz 1989; README, *UL-SPH*)
+    # (Hernquist & Katz 1989; docs/validation.md, *Explosives and updated-Lagrangian SPH*)
     gW = 0.5 * (params.kernel.grad(dx, st.h[:, None]) + params.kernel.grad(dx, he[j])) * nl.valid[..., None].astype(dx.dtype)
     me, rhoe = extend_scalar(geom.mass, geom), extend_scalar(st.rho, geom)
     G = params.gradient.pair(gW, dx, me / rhoe, nl, geom)

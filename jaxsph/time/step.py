@@ -322,7 +322,7 @@ def damage_work(st, kin: Kinematics, f: Forces, con: Constitutive, geom, static,
     from the bond weights that changed with the damage, which no force did
     work for: without this term the energy balance of a fracturing body
     drifts (measured: Mock–Holt 2-D, 4 mm, +5.3 % during the break-up,
-    -0.6 % with it; README *Mock–Holt*).  Booked for the particles with a
+    -0.6 % with it; docs/problems.md, *Mock–Holt*).  Booked for the particles with a
     bond whose weight may have changed since the last step (``0 < D`` and
     not broken before the last step), ``Σ V0 (p̄ + q) (ΔJ - Δt J tr d)``:
     positive when damage lets a loaded particle relax, negative when the
@@ -385,7 +385,7 @@ def contact_activation(f: Forces, clist, D, l_touch, l_touch_new, geom, params, 
     spring's potential ``D · ¼ k A δ²`` rises at fixed positions, and no
     force does work for it (measured: 1-D Panov, +0.83 % of the initial
     energy of the +1.09 % by which the balance moved at the spall; +3.32 of
-    +3.81 % at half the spacing — README *Damage work*).  Booked as
+    +3.81 % at half the spacing — docs/validation.md, *Energy balance with damage*).  Booked as
     ``Σ (w(D^{n+1}) - w(Dⁿ)) e(xⁿ)`` over the listed pairs (``e`` the pair's
     potential at full weight at the force evaluation, ``Forces.pair_pe``);
     the same for a bond that breaks (weight 0 → 1) when contact is not
