@@ -355,7 +355,8 @@ def test_two_runs_started_together_one_wins(tmp_path):
     """Started at the same instant into one empty folder: exactly one runs,
     the other is refused; the folder holds the winner's config and results."""
     d = str(tmp_path / "D")
-    runs = {v: _cli("run", "panov", "--dim", "1", "--out", d, "--force", "--set", f"flyer.velocity={v} m/s", *QUICK)
+    # (the longer run: the winner holds the folder for seconds, far longer than the two start-ups can differ)
+    runs = {v: _cli("run", "panov", "--dim", "1", "--out", d, "--force", "--set", f"flyer.velocity={v} m/s", *LONGER)
             for v in (250, 350)}
     res = {v: (p.communicate(timeout=300), p.returncode, p.pid) for v, p in runs.items()}
     won = [v for v, r in res.items() if r[1] == 0]
