@@ -12,8 +12,8 @@ Records (``--record DIR``) or compares against (``--compare DIR``):
 
 Usage::
 
-    .venv/bin/python benchmarks/behaviour_check.py --record /tmp/before
-    .venv/bin/python benchmarks/behaviour_check.py --compare /tmp/before [--skip-twin]
+    .venv/bin/python benchmarks/behaviour_check.py --record runs/before
+    .venv/bin/python benchmarks/behaviour_check.py --compare runs/before [--skip-twin]
 
 The compare mode prints, per run and field, the largest relative difference
 ``max|a - b| / max|b|`` and whether the two are byte-identical.

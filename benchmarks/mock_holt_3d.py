@@ -4,7 +4,7 @@ memory analysis of the compiled coupled chunk (per particle).
 
 Usage::
 
-    PYTHONPATH=. .venv/bin/python benchmarks/mock_holt_3d.py --spacing 10 --t-end 60 --out /tmp/mh3d_10mm
+    PYTHONPATH=. .venv/bin/python benchmarks/mock_holt_3d.py --spacing 10 --t-end 60 --out runs/mh3d_10mm
     (extra: --set KEY=VALUE, repeatable, e.g. --set damage.model=none)
 """
 

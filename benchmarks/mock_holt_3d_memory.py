@@ -5,7 +5,7 @@ steps).
 
 Usage::
 
-    PYTHONPATH=. .venv/bin/python benchmarks/mock_holt_3d_memory.py --bench /tmp/mh3d/9mm5_dmg/bench.json 9.5 6
+    PYTHONPATH=. .venv/bin/python benchmarks/mock_holt_3d_memory.py --bench runs/mh3d/9mm5_dmg/bench.json 9.5 6
 """
 
 from __future__ import annotations

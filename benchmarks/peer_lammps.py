@@ -24,7 +24,7 @@ Usage::
 
 LAMMPS needs MPICH (``apt-get install libmpich12 mpich``) and the pip wheel
 ``lammps==2025.7.22.4.0`` in a venv of its own (``$LMP_VENV``, default
-``/tmp/lammps-venv``); the launcher installs both on first use.  A failed
+a temporary directory of its own); the launcher installs both on first use.  A failed
 configuration is a table row that says why, not an aborted run.
 """
 
@@ -41,7 +41,8 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-LMP_DIR = os.environ.get("LMP_DIR", "/work/shared/bench/lammps")
+LMP_DIR = os.environ.get("LMP_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench",
+                                                  "lammps"))  # ../shared beside the checkout
 LMP_LINE = re.compile(r"LAMMPS smd/tlsph: N=(\d+) procs=(\d+) steps=(\d+) bonds=(\d+) .*?s/step=([0-9.eE+-]+)")
 MARK = "@@PEER@@ "
 
