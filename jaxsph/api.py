@@ -22,6 +22,7 @@ import os
 from . import config as C
 from .precision import require_float64
 from .files import LOCK_NAME, RunLock
+from .output import checkpoint as ckpt
 from .output.writer import RunWriter, make_writable_dir
 from .time.driver import Result, run
 from .problems import get as get_problem
@@ -231,9 +232,7 @@ def _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_
         require_float64("run.dtype = float64")
     start = None
     if out is not None and _resume is not None:  # every file checked before anything on disk changes
-        from .output import checkpoint as ckpt
-
-        sim, carry, done, recs, _ = ckpt.load(out, sim, fingerprint=config_fingerprint(cfg))
+        sim, carry, done, recs, _ = ckpt.load(out, sim)  # (resume() compared the configuration's fingerprint)
         ckpt.check_outputs(out, sim, done)
         start = (carry, done, recs)
     if out is not None and force and _resume is None:
@@ -249,7 +248,6 @@ def _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_
         runner = lambda *a, **k: parallel.run(*a, devices=devices, **k)  # noqa: E731
     if out is None:
         return runner(*args, **kw)
-    from .output import checkpoint as ckpt
     from .output.runlog import RunLog
 
     n_out = int(math.ceil(res["run.t_end"] / res["run.output_dt"] - 1e-9))
@@ -292,8 +290,6 @@ def resume(out: str, sets=(), *, progress: bool = False, argv=None, warn=None, h
     value)`` pairs, only :data:`RESUME_KEYS`) e.g. extend ``run.t_end``.
     Bit for bit the same as an uninterrupted run on the same device and dtype
     (``tests/test_bad_input.py``)."""
-    from .output import checkpoint as ckpt
-
     if not os.path.isdir(out):
         raise C.ConfigError(f"--resume {out!r}: not a run directory")
     with owned(out, argv):  # nobody else writes here while the checkpoint and the outputs are read

@@ -86,18 +86,13 @@ def read_meta(out_dir) -> dict:
 _MEMBERS = ("carry", "time", "gauges", "energy", "momentum", "meta")
 
 
-def load(out_dir, sim, fingerprint: str | None = None):
+def load(out_dir, sim):
     """``(sim, carry, done, recs, meta)``: ``sim`` with the checkpoint's
-    capacities and its carry; ``recs`` the saved records as one chunk.
-    ``fingerprint`` (:func:`jaxsph.api.config_fingerprint`) must equal the
-    one the checkpoint recorded."""
+    capacities and its carry; ``recs`` the saved records as one chunk."""
     from ..time.step import initial_contact_list
 
     meta = read_meta(out_dir)
     path = os.path.join(out_dir, CHECKPOINT)
-    if fingerprint is not None and meta.get("config_hash") != fingerprint:
-        raise ConfigError(f"{path}: written by another configuration than {out_dir}/config.toml "
-                          "(only run.t_end, run.chunk_steps, run.checkpoint_every may change in a resume)")
     if meta["n_particles"] != sim.static.n or abs(meta["dt_us"] - sim.dt) > 1e-12 * sim.dt:
         raise ConfigError(f"{out_dir}: the checkpoint ({meta['n_particles']} particles, dt {meta['dt_us']:.6g} us) "
                           f"does not match its config.toml ({sim.static.n} particles, dt {sim.dt:.6g} us)")
