@@ -43,13 +43,15 @@ import optax
 
 from jaxsph import api
 from jaxsph.api import owned
+from jaxsph.config import ConfigError
 from jaxsph.files import atomic_write, save_figure
 from jaxsph.output.writer import make_writable_dir
 from jaxsph.precision import require_float64
 
 from .acoustic import impedance
-from .loss import arrival_time, default_window, trace_loss, trace_residuals
+from .loss import arrival_time, cubic_hermite, default_window, trace_loss, trace_residuals
 from .model import PARAM_PATHS, CalibrationError, SpallModel
+from .reference import HardReference
 from .traces import TraceError, check_signal_and_arrival, check_window, load_trace
 from .uncertainty import laplace
 
@@ -93,8 +95,16 @@ class Fit:
         self.fixed = dict(fixed or {})
         self.window = tuple(float(w) for w in (window or default_window(self.t_meas, self.y_meas)))
         self.t_model = jnp.asarray(model.time)
+        #: the model parameters a correction acts on (log Σ, log D_crit among the fitted)
+        self.corr_names = [n for n in self.names if n in PARAM_PATHS]
+        #: the first-order defect correction of :func:`fit_corrected`, ``(δ [T], G [T, P], u* [P])``:
+        #: the trace becomes ``y(θ) + δ + G (log θ − u*)`` on ``model.time`` (GPa); zero for a plain fit
+        self.correction = (jnp.zeros_like(self.t_model), jnp.zeros((len(self.t_model), len(self.corr_names))),
+                           jnp.zeros(len(self.corr_names)))
         self.n_forward = 0
         self.n_grad = 0
+        self._lm = None  # the jitted residual / Jacobian pair, compiled once per problem
+        self._yg = None  # the jitted trace and its log-parameter Jacobian (fit_corrected)
 
     def theta(self, z):
         """Physical parameters (dict) from the unconstrained vector ``z``."""
@@ -113,6 +123,7 @@ class Fit:
     def loss_theta(self, th):
         mp, shift = self._split(th)
         y, over = self.model.trace_and_overflow(mp)
+        y = self.corrected(y, mp, self.correction)
         return trace_loss(self.t_model, y, self.t_meas, self.y_meas, shift, window=self.window), over
 
     def loss_z(self, z):
@@ -123,9 +134,19 @@ class Fit:
     def _count_forward(self):
         self.n_forward += 1
 
-    def residuals(self, th):
+    def corrected(self, y, mp, corr):
+        """The model's trace ``y`` at the model parameters ``mp`` with the correction ``corr`` applied."""
+        delta, G, u_star = corr
+        if not self.corr_names:
+            return y + delta
+        u = jnp.log(jnp.stack([jnp.asarray(mp[n], delta.dtype) for n in self.corr_names]))
+        return y + delta + G @ (u - u_star)
+
+    def residuals(self, th, correction=None):
+        """Residuals (GPa) in the window; ``correction`` (default
+        :attr:`correction`) is applied to the model's trace first."""
         mp, shift = self._split(th)
-        y = self.model.trace(mp)
+        y = self.corrected(self.model.trace(mp), mp, self.correction if correction is None else correction)
         return trace_residuals(self.t_model, y, self.t_meas, self.y_meas, shift, window=self.window)
 
 
@@ -206,20 +227,43 @@ def _result(th, L, hist, wall, z, converged, reason):
             "converged": converged, "reason": reason}
 
 
-def _fit_lm(problem, z, max_iter, tol, log, t0):
+def _lm_functions(problem, corr):
+    """``(rj, rf)``: ``rj(z) = (r, J, overflow)`` (the Jacobian by forward
+    mode, one tangent per parameter, the residuals from the same pass) and
+    ``rf(z) = (r, overflow)``, jitted once per problem with the correction
+    an argument (a new correction is no new program)."""
+    t = np.asarray(problem.t_meas, float)
+    t0, t1 = problem.window
+    sel = (t >= t0) & (t <= t1)
+    key = (t.shape, float(t0), float(t1))
+    if problem._lm is None or problem._lm[0] != key:  # the data's values are an argument, its sampling is not
+        t_sel = jnp.asarray(t[sel])
+
+        def r_over(zz, c, y_sel):
+            mp, shift = problem._split(problem.theta(zz))
+            y, over = problem.model.trace_and_overflow(mp)
+            r = cubic_hermite(t_sel + shift, problem.t_model, problem.corrected(y, mp, c)) - y_sel
+            return r, (r, over)
+
+        def rj(zz, c, y_sel):
+            J, (r, over) = jax.jacfwd(r_over, has_aux=True)(zz, c, y_sel)
+            return r, J, over
+
+        problem._lm = (key, jax.jit(rj), jax.jit(lambda zz, c, y_sel: r_over(zz, c, y_sel)[1]))
+    y_sel = jnp.asarray(np.asarray(problem.y_meas, float)[sel])
+    return (lambda zz: problem._lm[1](zz, corr, y_sel)), (lambda zz: problem._lm[2](zz, corr, y_sel))
+
+
+def _fit_lm(problem, z, max_iter, tol, log, t0, lm_tol=1e-6):
     """Levenberg–Marquardt on the residuals in the unconstrained ``z``: the
     Jacobian by forward mode (one tangent per parameter, ``jax.jacfwd``),
     the step ``(JᵀJ + λ diag JᵀJ)⁻¹ Jᵀr``, λ ×10 on a rejected step and ÷3
     on an accepted one."""
     m = len(problem.names)
-
-    def r_of(zz):
-        return problem.residuals(problem.theta(zz))
-
-    rj = jax.jit(lambda zz: (r_of(zz), jax.jacfwd(r_of)(zz)))
-    rf = jax.jit(r_of)
+    rj, rf = _lm_functions(problem, problem.correction)
     lam = 1e-2
-    r, J = rj(z)
+    r, J, over = rj(z)
+    _check(over)
     problem.n_forward += 1
     problem.n_grad += 1
     cost = float(jnp.mean(r**2))
@@ -230,7 +274,7 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
     hist = []
     converged = False
     reason = (f"max-iter reached: {max_iter} iteration{'' if max_iter == 1 else 's'} without the cost settling "
-              "(relative decrease < 1e-06)")
+              f"(relative decrease < {lm_tol:g})")
     for it in range(max_iter):
         th = {k: float(v) for k, v in problem.theta(z).items()}
         hist.append({"iteration": it, "loss": cost / scale2, **th, "lambda": lam})
@@ -240,7 +284,8 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
         accepted = False
         for _ in range(8):
             step = jnp.linalg.solve(A + lam * jnp.diag(jnp.diag(A)) + 1e-12 * jnp.eye(m), g)
-            r_new = rf(z - step)
+            r_new, over = rf(z - step)
+            _check(over)
             problem.n_forward += 1
             c_new = float(jnp.mean(r_new**2))
             if np.isfinite(c_new) and c_new < cost:
@@ -255,35 +300,273 @@ def _fit_lm(problem, z, max_iter, tol, log, t0):
         rel = (cost - c_new) / cost
         cost = c_new
         lam = max(lam / 3.0, 1e-7)
-        r, J = rj(z)
+        r, J, over = rj(z)
+        _check(over)
         problem.n_forward += 1
         problem.n_grad += 1
-        if rel < 1e-6:
-            converged, reason = True, f"tolerance reached: relative cost decrease {rel:.2g} < 1e-06 at iteration {it}"
+        if rel < lm_tol:
+            converged, reason = True, f"tolerance reached: relative cost decrease {rel:.2g} < {lm_tol:g} at iteration {it}"
             break
-    L, over = jax.jit(problem.loss_z)(z)
-    _check(over)
+    L = cost / scale2
     th = {k: float(v) for k, v in problem.theta(z).items()}
-    return _result(th, L, hist, time.perf_counter() - t0, z, converged, reason)
+    out = _result(th, L, hist, time.perf_counter() - t0, z, converged, reason)
+    out["z_stderr"] = _z_stderr(np.asarray(J), np.asarray(r))  # Gauss–Newton, at the final z
+    return out
 
 
-def uncertainty(problem: Fit, th: dict):
+def _z_stderr(J, r):
+    """Gauss–Newton standard errors of the unconstrained parameters (NaN where undetermined)."""
+    m, p = J.shape
+    try:
+        cov = float(r @ r) / max(m - p, 1) * np.linalg.inv(J.T @ J)
+        return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        return np.full(p, np.nan)
+
+
+def _zero_correction(problem):
+    delta, G, u = problem.correction
+    return (jnp.zeros_like(delta), jnp.zeros_like(G), jnp.zeros_like(u))
+
+
+def _first_order_correction(problem, ref, full, fd_step):
+    """``(δ, G, u*)`` at ``full`` (all parameters, physical) and the reference's runs' RMS gap."""
+    t_grid = np.asarray(problem.model.time)
+    names = problem.corr_names
+    mp, _ = problem._split(full)
+    # the reference at θ* and at exp(±fd_step) in each parameter, in one batch: central differences in log θ
+    # (the hard trace is slightly rough in Σ — measured 0.0003 GPa for +0.1 % against 0.0049 for +5 % —
+    # so a step of a few per cent, centred so that the curvature does not enter)
+    pm = [{**full, n: full[n] * math.exp(sgn * fd_step)} for n in names for sgn in (1.0, -1.0)]
+    ys = ref.traces([full] + pm, t_grid)
+    y_ref = ys[0]
+    G_ref = ((ys[1::2] - ys[2::2]) / (2.0 * fd_step)).T
+    u_star = jnp.log(jnp.asarray([full[n] for n in names], float))
+
+    if problem._yg is None:  # compiled once per problem (the other model parameters are fixed by it)
+        def y_of(u):
+            return problem.model.trace({**mp, **{n: jnp.exp(u[k]) for k, n in enumerate(names)}})
+
+        problem._yg = jax.jit(jax.jacfwd(lambda u: (lambda y: (y, y))(y_of(u)), has_aux=True))  # (G, y) in one pass
+    G_fit, y_fit = problem._yg(u_star)
+    problem.n_forward += 1
+    problem.n_grad += 1
+    delta = jnp.asarray(y_ref) - y_fit
+    return (delta, jnp.asarray(G_ref) - G_fit, u_star), float(jnp.sqrt(jnp.mean(delta**2)))
+
+
+def _reference_lm(problem, ref, th, max_iter, fd_step, log):
+    """Levenberg–Marquardt on the *hard reference's* residuals, in
+    u = (log Σ, log D_crit, t_shift): each evaluation is one vmapped batch
+    (the point and Σ, D_crit × e^{±fd_step}), which gives the residuals and
+    their central-difference Jacobian in log Σ, log D_crit together; the
+    t_shift column is exact (the slope of the interpolated reference trace,
+    forward mode).  A rejected step costs one batch; an accepted one's batch
+    is the next iteration's Jacobian.  Returns ``(theta, info)``."""
+    names, corr_names = problem.names, problem.corr_names
+    t_grid = np.asarray(problem.model.time)
+    t = np.asarray(problem.t_meas, float)
+    sel = (t >= problem.window[0]) & (t <= problem.window[1])
+    t_sel = jnp.asarray(t[sel])
+    y_sel = np.asarray(problem.y_meas, float)[sel]
+    lo_hi = {n: BOUNDS[n] for n in names}
+
+    def interp(shift, y):
+        return cubic_hermite(t_sel + shift, problem.t_model, y)
+
+    slope = jax.jit(lambda shift, y: jax.jvp(lambda s: interp(s, y), (shift,), (jnp.ones_like(shift),)))
+
+    def evaluate(th):
+        full = {**problem.fixed, **th}
+        pts = [full] + [{**full, n: full[n] * math.exp(sgn * fd_step)} for n in corr_names for sgn in (1.0, -1.0)]
+        ys = ref.traces(pts, t_grid)
+        shift = jnp.asarray(float(full.get("t_shift", 0.0)))
+        r0, dr = slope(shift, jnp.asarray(ys[0]))
+        r = np.asarray(r0) - y_sel
+        J = np.zeros((len(r), len(names)))
+        for k, n in enumerate(names):
+            if n == "t_shift":
+                J[:, k] = np.asarray(dr)
+            else:
+                i = corr_names.index(n)
+                yp = np.asarray(slope(shift, jnp.asarray(ys[1 + 2 * i]))[0])
+                ym = np.asarray(slope(shift, jnp.asarray(ys[2 + 2 * i]))[0])
+                J[:, k] = (yp - ym) / (2.0 * fd_step)
+        return r, J
+
+    def step_to(th, du):
+        out = dict(th)
+        for k, n in enumerate(names):
+            lo, hi = lo_hi[n]
+            out[n] = (float(np.clip(th[n] + du[k], lo, hi)) if n == "t_shift"
+                      else float(np.clip(th[n] * math.exp(du[k]), lo, hi)))
+        return out
+
+    r, J = evaluate(th)
+    cost = float(r @ r) / len(r)
+    lam, hist, settled = 1e-2, [], False
+    last_step = {n: 0.0 for n in names}
+    for it in range(max_iter):
+        A, g = J.T @ J, J.T @ r
+        accepted = False
+        for _ in range(6):
+            du = -np.linalg.solve(A + lam * np.diag(np.diag(A)) + 1e-14 * np.eye(len(names)), g)
+            th_new = step_to(th, du)
+            r_new, J_new = evaluate(th_new)
+            c_new = float(r_new @ r_new) / len(r_new)
+            if np.isfinite(c_new) and c_new < cost:
+                accepted = True
+                break
+            lam *= 10.0
+        se = np.sqrt(np.clip(np.diag(np.linalg.pinv(A)), 0.0, None) * cost * len(r) / max(len(r) - len(names), 1))
+        sigmas = {n: float(abs(du[k]) / se[k]) if se[k] > 0 else float("inf") for k, n in enumerate(names)}
+        hist.append({"iteration": it, "loss": cost, **th, "lambda": lam, "accepted": accepted,
+                     "step_stderr": sigmas})
+        if not accepted:
+            settled = True  # no step lowers the cost: a minimum to the hard model's roughness
+            break
+        rel = (cost - c_new) / cost
+        last_step = {n: abs(th_new[n] - th[n]) for n in names}
+        th, r, J, cost = th_new, r_new, J_new, c_new
+        lam = max(lam / 3.0, 1e-7)
+        log(f"  reference {ref.spacing_mm:g} mm, iteration {it}: " + " ".join(f"{n}={th[n]:.5g}" for n in names)
+            + f"  cost {cost:.4g} GPa², step {max(sigmas.values()):.2g} standard errors")
+        if max(sigmas.values()) < 0.1 or rel < 1e-5:
+            settled = True
+            break
+    return th, {"history": hist, "settled": settled, "cost_GPa2": cost, "J": J, "r": r, "last_step": last_step}
+
+
+def fit_corrected(problem: Fit, init: dict, references, *, max_outer: int = 8, inner_iter: int = 8,
+                  fd_step: float = 0.04, log=print):
+    """Fit the *reference* model (the hard model at a finer spacing) and
+    leave the cheap one corrected to it.
+
+    First a plain fit of the cheap differentiable model (LM, forward-mode
+    Jacobians, ``inner_iter`` iterations at most) gives the start.  Then for
+    each reference in turn (coarse to fine, e.g. 0.025 then 0.0125 mm),
+    Levenberg–Marquardt on the reference's own residuals
+    (:func:`_reference_lm`, ``max_outer`` iterations at most): every
+    evaluation is one vmapped batch of five hard runs (the point and Σ,
+    D_crit × e^{±fd_step}), costing little more than one run; it stops when
+    a step is under a tenth of the statistical error or no step lowers the
+    cost.  Last, the first-order correction at the estimate
+    (:func:`_first_order_correction`) makes the cheap model equal to the
+    reference there in value and derivatives, so that
+    :func:`uncertainty`, the plots, the landscape and a posterior
+    (``--posterior nuts``) use the reference's trace through the
+    differentiable model.
+
+    A correction alone, refreshed between fits of the corrected cheap model
+    (defect correction), also converges to the reference's optimum, but
+    measured on the shipped twin it took 4 corrections per reference and
+    wandered by 1–3 % between them (the cheap model's curvature differs):
+    20 minutes against the few of this loop.  Returns the result dict of
+    :func:`fit` with ``levels``: per reference its spacing, estimate,
+    iterations, whether it settled, and its runs and their wall time."""
+    t0 = time.perf_counter()
+    problem.correction = _zero_correction(problem)
+    res = _fit_lm(problem, problem.z0(init), inner_iter, 0.0, lambda *a: None, time.perf_counter(), lm_tol=1e-5)
+    th = res["theta"]
+    log("plain fit of the model: " + " ".join(f"{n}={th[n]:.5g}" for n in problem.names)
+        + f"  ({res['iterations']} LM iterations)")
+    levels = [{"spacing_mm": None, "theta": dict(th), "outer": [], "settled": True, "reference_runs": 0,
+               "reference_wall_s": 0.0}]
+    info = None
+    for ref in references:
+        th, info = _reference_lm(problem, ref, th, max_outer, fd_step, log)
+        levels.append({"spacing_mm": ref.spacing_mm, "theta": dict(th), "outer": info["history"],
+                       "settled": info["settled"], "last_step": info["last_step"], "reference_runs": ref.n_runs,
+                       "reference_wall_s": round(ref.wall_s, 2)})
+    if references:
+        full = {**problem.fixed, **th}
+        problem.correction, gap = _first_order_correction(problem, references[-1], full, fd_step)
+        levels[-1]["correction_rms_GPa"] = gap
+    res = dict(res)
+    res["theta"] = th
+    res["levels"] = levels
+    res["wall_s"] = time.perf_counter() - t0
+    if references:
+        res["loss"] = info["cost_GPa2"] / float(np.max(np.abs(problem.y_meas))) ** 2
+        res["history"] = res["history"] + [h for lv in levels[1:] for h in lv["outer"]]
+        res["iterations"] = len(res["history"])
+        if not levels[-1]["settled"]:
+            res["converged"] = False
+            res["reason"] = (f"max-iter reached: {max_outer} iteration{'' if max_outer == 1 else 's'} of the fit of "
+                             f"the hard model at {levels[-1]['spacing_mm']:g} mm without settling")
+        else:
+            res["converged"] = True
+            res["reason"] = f"settled on the hard model at {levels[-1]['spacing_mm']:g} mm"
+    return res
+
+
+def discretisation_spread(levels, names):
+    """The change of each fitted parameter between the last two reference
+    spacings (``None`` with one level): the estimate of what the finest
+    reference still owes the converged scheme, taken as its error (it is
+    an upper bound when the fitted values converge at least at first order
+    in the spacing; measured on Panov 1-D: Σ moved −12 % from the 0.05 to
+    the 0.025 mm model and +4.4 % from 0.0125 to 0.025 mm)."""
+    levels = [lv for lv in levels if lv["spacing_mm"] is not None]
+    if len(levels) < 2:
+        return None
+    a, b = levels[-2]["theta"], levels[-1]["theta"]
+    return {n: abs(b[n] - a[n]) for n in names}
+
+
+def settling(levels, names):
+    """The last accepted step of the fit of the finest reference, in
+    physical units (``None`` without a reference): how far the estimate may
+    still be from the hard model's optimum, counted in the error bar."""
+    last = [lv for lv in levels if lv["spacing_mm"] is not None]
+    if not last:
+        return None
+    return {n: float(last[-1]["last_step"][n]) for n in names}
+
+
+def uncertainty(problem: Fit, th: dict, reference=None, rel_step: float = 0.02):
     """Laplace (Gauss–Newton) standard errors and correlation at ``th``:
     the Jacobian of the residuals by forward mode (one tangent per
-    parameter — cheaper than reverse mode for 3 parameters)."""
+    parameter — cheaper than reverse mode for 3 parameters).
+
+    After :func:`fit_corrected` the corrected model has the reference's
+    value and derivatives at the last correction's point, so these are the
+    reference's error bars (the fit model's own sensitivities differ —
+    measured 0.0045 against 0.0032 GPa RMS per 5 % of Σ at 0.05 and
+    0.0125 mm — and would make them too narrow).  With a ``reference``
+    (:class:`calibration.reference.HardReference`) the columns of Σ and
+    D_crit are instead forward differences of it at ``th`` (relative step
+    ``rel_step``, one hard run each) and the residuals its own."""
     names = problem.names
     base = dict(problem.fixed)
+    corr = problem.correction
 
     def r_of(vec):
         t = dict(base)
         for k, n in enumerate(names):
             t[n] = vec[k]
-        return problem.residuals(t)
+        return problem.residuals(t, corr)
 
     x = jnp.asarray([th[n] for n in names])
     r = r_of(x)
-    J = jax.jacfwd(r_of)(x)
-    return laplace(np.asarray(J), np.asarray(r), names)
+    J = np.array(jax.jacfwd(r_of)(x))
+    if reference is not None:
+        full = {**base, **th}
+        t_grid = np.asarray(problem.model.time)
+        y_ref = reference.trace(full, t_grid)
+        shift = float(full.get("t_shift", 0.0))
+        r_ref = np.asarray(trace_residuals(problem.t_model, jnp.asarray(y_ref), problem.t_meas, problem.y_meas,
+                                           shift, window=problem.window))
+        for k, n in enumerate(names):
+            if n == "t_shift":
+                continue
+            h = rel_step * float(full[n])
+            y_h = reference.trace({**full, n: float(full[n]) + h}, t_grid)
+            r_h = np.asarray(trace_residuals(problem.t_model, jnp.asarray(y_h), problem.t_meas, problem.y_meas,
+                                             shift, window=problem.window))
+            J[:, k] = (r_h - r_ref) / h
+        r = r_ref
+    return laplace(J, np.asarray(r), names)
 
 
 def landscape(problem: Fit, th: dict, n: int = 8, span=(0.5, 2.0)):
@@ -405,15 +688,56 @@ def expected_plateau_GPa(cfg) -> float:
     return float(2 * zw / (zt + zw) * zf * zt * v / (zf + zt) / 1e9)
 
 
-def _model_config(dim=1, spacing_mm=0.05, damage_model="cochran-banner", width=None, softening=None):
-    cfg = api.config_for("panov", dim=dim, sph__spacing=f"{spacing_mm} mm", damage__model=damage_model)
+#: the fracture law the fit's model runs by default: the converging nonlocal law (docs/models.md)
+DEFAULT_LAW = (("damage.model", "cochran-banner-nonlocal"), ("damage.growth", "traction"),
+               ("damage.softening", "stress"), ("damage.length", "1.0 mm"), ("damage.overstress", 0.5))
+
+
+def _model_config(dim=1, spacing_mm=0.05, damage_model=None, width=None, softening=None, settings=()):
+    """The Panov config of the fit's model: ``damage_model`` (default: the
+    nonlocal law of :data:`DEFAULT_LAW`), then ``settings`` (``--set``
+    pairs, any key of the Panov schema)."""
+    cfg = api.config_for("panov", dim=dim, sph__spacing=f"{spacing_mm} mm")
+    if damage_model is None or damage_model == DEFAULT_LAW[0][1]:
+        for k, v in DEFAULT_LAW:
+            cfg = api.set_config(cfg, k, v)
+    else:
+        cfg = api.set_config(cfg, "damage.model", damage_model)
     if damage_model == "cochran-banner-thesis":
         cfg = api.set_config(cfg, "damage.area", "interaction")
     if width is not None:
         cfg = api.set_config(cfg, "damage.width", width)
     if softening is not None:
         cfg = api.set_config(cfg, "damage.softening", softening)
+    for k, v in settings:
+        cfg = api.set_config(cfg, k, v)
     return cfg
+
+
+def parse_settings(items) -> list:
+    """``["damage.length=0.5 mm", ...]`` -> ``[(key, value)]``; one-line
+    ``ValueError`` on an item without ``=``.  The keys are checked by the
+    config (an unknown key, a bad unit or value is a ``ConfigError``)."""
+    out = []
+    for kv in items or ():
+        k, sep, v = kv.partition("=")
+        if not sep or not k.strip():
+            raise ValueError(f"--set {kv!r}: expected KEY=VALUE (a key of `jaxsph show panov`)")
+        out.append((k.strip(), v.strip()))
+    return out
+
+
+def parse_references(text) -> tuple:
+    """``"0.025,0.0125"`` -> ``(0.025, 0.0125)``; ``"none"`` or ``""`` -> ``()``."""
+    if text is None or str(text).strip().lower() in ("", "none"):
+        return ()
+    try:
+        vals = tuple(float(x) for x in str(text).split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"--reference {text!r}: expected spacings in mm, e.g. 0.025,0.0125, or none") from None
+    if not all(math.isfinite(v) and v > 0 for v in vals):
+        raise ValueError(f"--reference {text!r}: spacings must be positive")
+    return vals
 
 
 def check_options(params=("spall_strength", "d_crit", "t_shift"), window_after=None, max_iter=30, landscape_n=8):
@@ -513,19 +837,36 @@ def _json_safe(x):
     return x
 
 
+#: the reference spacings (mm) of the default fit: the defect correction is
+#: taken from the hard model at 0.025 mm, then at 0.0125 mm (docs/calibration.md)
+DEFAULT_REFERENCES = (0.025, 0.0125)
+
+
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
-            spacing_mm=0.05, optimizer="lbfgs", max_iter=30, landscape_n=8, column=None, width=None,
-            t_split=3.5, damage_model="cochran-banner", window_after=None, softening=None, log=print):
+            spacing_mm=0.05, optimizer="lm", max_iter=30, landscape_n=0, column=None, width=None,
+            t_split=3.5, damage_model=None, window_after=None, softening=None, settings=(),
+            references=DEFAULT_REFERENCES, max_outer=8, log=print):
     """The whole command: check the trace, fit, uncertainty, landscape, plots,
     fit.json (enables JAX's float64).  Returns fit.json's dict, with
-    ``converged`` and ``reason`` (see :func:`outcome`)."""
+    ``converged`` and ``reason`` (see :func:`outcome`).
+
+    ``references`` (mm, coarse to fine; ``()`` for none): the fit is
+    defect-corrected to the hard model at these spacings
+    (:func:`fit_corrected`, Levenberg–Marquardt), the error bars take the
+    reference's Jacobian and add the change between the last two
+    references (:func:`discretisation_spread`) in quadrature.  Without
+    references the model at ``spacing_mm`` is fitted as it is, by
+    ``optimizer``."""
     require_float64("calibration.fit_spall.run_fit")
     t_start = time.perf_counter()
     params = list(params)
     check_options(params, window_after, max_iter, landscape_n)
+    references = tuple(float(r) for r in references)
+    if any(r >= spacing_mm for r in references):
+        raise ValueError(f"reference spacings {references} mm must be finer than the fit's {spacing_mm} mm")
     shift_given = "t_shift" in (init or {})
     init = {**DEFAULT_INIT, **(init or {})}
-    cfg = _model_config(dim, spacing_mm, damage_model, width, softening)
+    cfg = _model_config(dim, spacing_mm, damage_model, width, softening, settings)
     tr, window, ta_meas = prepare_trace(trace_path, cfg, column=column, window_after=window_after, t_split=t_split)
     t_end = float(window[1]) + BOUNDS["t_shift"][1] + 0.1
     model = SpallModel(cfg, t_split=t_split, t_end=t_end)
@@ -546,7 +887,12 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
     problem = Fit(model, tr.time_us, tr.stress_GPa, params, fixed=fixed, window=window)
     log(f"fitting {', '.join(params)} to {tr.source} ({len(tr.time_us)} samples, window "
         f"{problem.window[0]:.3f}-{problem.window[1]:.3f} us); model {dim}-D, spacing {spacing_mm} mm")
-    res = fit(problem, init, optimizer=optimizer, max_iter=max_iter, log=log)
+    refs = [HardReference(cfg, r, t_end + 0.05, t_split=t_split) for r in references]
+    if refs:
+        log(f"defect correction to the hard model at {', '.join(f'{r:g}' for r in references)} mm")
+        res = fit_corrected(problem, init, refs, max_outer=min(max_outer, max_iter), inner_iter=max_iter, log=log)
+    else:
+        res = fit(problem, init, optimizer=optimizer, max_iter=max_iter, log=log)
     th = res["theta"]
     names = problem.names
     try:
@@ -554,15 +900,21 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
     except ValueError as e:  # non-finite Jacobian or residuals at the end point
         unc, unc_error = None, str(e)
     oc = outcome(res, unc, names, unc_error)
+    disc = discretisation_spread(res.get("levels", []), names)
     land = landscape(problem, th, n=landscape_n) if landscape_n else None
     y0 = model.trace({k: v for k, v in init.items() if k in PARAM_PATHS})
-    y1 = model.trace({k: v for k, v in th.items() if k in PARAM_PATHS})
+    mp1 = {k: v for k, v in th.items() if k in PARAM_PATHS}
+    y1 = problem.corrected(model.trace(mp1), mp1, problem.correction)
     os.makedirs(out, exist_ok=True)
     try:
         _plots(out, problem, np.asarray(y0), np.asarray(y1), init["t_shift"], th.get("t_shift", 0.0), land)
     except ValueError as e:  # e.g. a landscape without one finite loss: fit.json is still written
         log(f"plots not written: {e}")
     stderr = {k: (float(unc["stderr"][i]) if oc["stderr_available"][k] else None) for i, k in enumerate(names)}
+    settle = settling(res.get("levels", []), names)
+    total = {k: (None if stderr[k] is None else
+                 math.sqrt(stderr[k] ** 2 + (disc[k] ** 2 if disc else 0.0) + (settle[k] ** 2 if settle else 0.0)))
+             for k in names}
     try:
         acoustic = acoustic_estimate(problem, th)
     except ValueError as e:
@@ -571,7 +923,12 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         "converged": oc["converged"], "reason": oc["reason"], "at_bounds": oc["at_bounds"],
         "trace": tr.source, "trace_header": tr.meta,
         "model": {"dim": dim, "spacing_mm": spacing_mm, "t_split_us": model.t_split, "dt_us": model.dt,
-                  "damage_model": cfg["damage"]["model"], "smooth_width": float(model.sim.params.damage.width)},
+                  "damage_model": cfg["damage"]["model"], "smooth_width": float(model.sim.params.damage.width),
+                  "settings": {k: v for k, v in settings},
+                  "references_mm": list(references),
+                  "meaning": (f"the hard model at {references[-1]:g} mm (defect-corrected fit)" if references
+                              else f"the differentiable model at {spacing_mm:g} mm as it is")},
+        "levels": res.get("levels", []),
         "window_us": list(problem.window),
         "optimizer": optimizer, "iterations": res["iterations"], "max_iter": max_iter,
         "optimizer_stop": res["reason"],
@@ -579,7 +936,9 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         "wall_s": round(time.perf_counter() - t_start, 2), "fit_wall_s": round(res["wall_s"], 2),
         "initial": {k: {"value": init[k], "unit": UNITS[k]} for k in names},
         "initial_t_shift": shift_init,
-        "fitted": {k: {"value": th[k], "unit": UNITS[k], "stderr": stderr[k],
+        "fitted": {k: {"value": th[k], "unit": UNITS[k], "stderr": total[k], "stderr_statistical": stderr[k],
+                       "discretisation": None if disc is None else disc[k],
+                       "settling": None if settle is None else settle[k],
                        **({} if stderr[k] is not None else {"stderr_note": oc["stderr_note"]})} for k in names},
         "fixed": {k: {"value": v, "unit": UNITS[k]} for k, v in fixed.items()},
         "loss": res["loss"],
@@ -599,7 +958,7 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         f.write(text)
 
     def pm(k):
-        return f"± {stderr[k]:.2g}" if stderr[k] is not None else "(error bar n/a)"
+        return f"± {total[k]:.2g}" if total[k] is not None else "(error bar n/a)"
 
     log("fitted: " + ", ".join(f"{k} = {th[k]:.5g} {pm(k)} {UNITS[k]}" for k in names)
         + f"; {res['iterations']} iterations, {problem.n_forward} forward / {problem.n_grad} gradient evaluations,"
@@ -630,16 +989,24 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
     ap.add_argument("--init", default="", help="e.g. spall_strength=0.8,d_crit=0.012,t_shift=0 (default: Σ 0.8 GPa, "
                     "D_crit 0.012 cm, the shift from the arrival)")
     ap.add_argument("--spacing", type=float, default=0.05, help="model particle spacing in mm (default: 0.05)")
-    ap.add_argument("--optimizer", default="lbfgs", choices=("lbfgs", "adam", "lm"), help="optimiser (default: lbfgs)")
+    ap.add_argument("--reference", default=",".join(f"{r:g}" for r in DEFAULT_REFERENCES),
+                    help="spacings (mm, coarse to fine) of the hard model the fit is defect-corrected to, or 'none' "
+                    "for a plain fit of the model at --spacing (default: %(default)s)")
+    ap.add_argument("--optimizer", default="lm", choices=("lbfgs", "adam", "lm"),
+                    help="optimiser of a plain fit (--reference none; default: lm); a corrected fit uses lm")
     ap.add_argument("--max-iter", type=int, default=30, help="optimiser iterations at most (default: 30)")
-    ap.add_argument("--damage", default="cochran-banner", help="damage law of the model (default cochran-banner)")
+    ap.add_argument("--damage", default=None, help="damage law of the model (default: the nonlocal law, "
+                    "cochran-banner-nonlocal with its settings; cochran-banner = the old law)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="any key of the Panov config for the model and its references, e.g. "
+                    "--set damage.length=0.5mm (repeatable)")
     ap.add_argument("--width", type=float, default=None,
                     help="relative width of the differentiable mode (default: damage.width = 0.02)")
     ap.add_argument("--softening", default=None, choices=("connectivity", "stress", "reference"),
                     help="damage.softening of the model (default: the Panov problem's)")
     ap.add_argument("--window-after", type=float, default=None,
                     help="window end after the measured arrival, µs (default: calibration.loss.default_window)")
-    ap.add_argument("--landscape", type=int, default=8, help="landscape grid size n (n × n; 0 = none; default: 8)")
+    ap.add_argument("--landscape", type=int, default=0, help="landscape grid size n (n × n; 0 = none; default: 0)")
     ap.add_argument("--out", required=True, help="output directory: fit.json, fit.png, landscape.png (required)")
     ap.add_argument("--force", action="store_true", help="overwrite an earlier fit in --out (fit.json, fit.png, "
                     "landscape.png; default: refuse)")
@@ -651,12 +1018,15 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
     try:
         # every input checked, and --out opened, before the (minutes-long) fit starts
         init = parse_init(a.init)
+        settings = parse_settings(a.set)
+        references = parse_references(a.reference)
         check_options(params, a.window_after, a.max_iter, a.landscape)
         with owned(a.out, [prog] + list(argv or sys.argv[1:])):  # one fit (or run) at a time in --out
             check_out(a.out, a.force)
             require_float64("calibration.fit_spall")
-            prepare_trace(a.trace, _model_config(a.dim, a.spacing, a.damage, a.width, a.softening), column=a.column,
-                          window_after=a.window_after)
+            cfg = _model_config(a.dim, a.spacing, a.damage, a.width, a.softening, settings)
+            api.resolve_config(cfg)  # every --set key and value checked before the fit
+            prepare_trace(a.trace, cfg, column=a.column, window_after=a.window_after)
             if a.force:  # nothing of the earlier fit is left beside the new one (e.g. landscape.png with --landscape 0)
                 for f in FIT_OUTPUTS:
                     if os.path.exists(os.path.join(a.out, f)):
@@ -664,8 +1034,8 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
             run_fit(a.trace, a.out, dim=a.dim, params=params,
                     init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
                     landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
-                    window_after=a.window_after, softening=a.softening)
-    except (TraceError, CalibrationError, ValueError, OSError, PrecisionError) as e:
+                    window_after=a.window_after, softening=a.softening, settings=settings, references=references)
+    except (TraceError, CalibrationError, ValueError, OSError, PrecisionError, ConfigError) as e:
         _drop_if_created(a.out, out_existed)
         print(f"error: {e}", file=sys.stderr)
         return 2

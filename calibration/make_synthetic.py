@@ -5,7 +5,7 @@ form): it is jaxsph's own 1-D Panov run with the hard (non-smooth) damage
 model at 2× the default fit resolution (spacing 0.025 mm), known Σ and
 D_crit, a time offset (the trace's clock reads ``t_model - offset``, so a
 fit should find ``t_shift = offset``), resampled every 2 ns and with
-Gaussian noise of 2 % of the peak::
+Gaussian noise of 1 % of the peak (0.01 GPa)::
 
     python -m calibration.make_synthetic --out calibration/data/panov_synthetic.csv
 
@@ -24,21 +24,26 @@ from jaxsph.precision import require_float64
 
 from .traces import write_trace_csv
 
-DEFAULTS = dict(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010, spacing=0.025, dt_sample=0.002,
+DEFAULTS = dict(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.01, seed=2010, spacing=0.025, dt_sample=0.002,
                 t_end=8.0)
 
 
-def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010, spacing=0.025, dt_sample=0.002,
-             t_end=8.0, model="cochran-banner", softening=None, width=None):
-    """Return ``(t_us, stress_GPa, header)`` (``softening``: ``damage.softening``, default the problem's;
-    ``width``: generate with the differentiable model of that width instead of the hard one)."""
-    cfg = api.config_for("panov", dim=1)
-    for k, v in (("damage.model", model), ("damage.spall_strength", f"{spall_strength} GPa"),
+def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.01, seed=2010, spacing=0.025, dt_sample=0.002,
+             t_end=8.0, model=None, softening=None, width=None, velocity=None):
+    """Return ``(t_us, stress_GPa, header)`` (``model``: the damage law, default the fit's
+    (:data:`calibration.fit_spall.DEFAULT_LAW`); ``softening``: ``damage.softening``, default the law's;
+    ``width``: generate with the differentiable model of that width instead of the hard one;
+    ``velocity``: the flyer's, m/s, default the problem's)."""
+    from .fit_spall import _model_config
+
+    cfg = _model_config(1, spacing, model)
+    if velocity is not None:
+        cfg = api.set_config(cfg, "flyer.velocity", f"{velocity} m/s")
+    model = cfg["damage"]["model"]
+    for k, v in (("damage.spall_strength", f"{spall_strength} GPa"),
                  ("damage.d_crit", f"{d_crit} cm"), ("sph.spacing", f"{spacing} mm"),
                  ("run.output_dt", f"{dt_sample} us"), ("run.t_end", f"{t_end} us")):
         cfg = api.set_config(cfg, k, v)
-    if model == "cochran-banner-thesis":
-        cfg = api.set_config(cfg, "damage.area", "interaction")
     if softening is not None:
         cfg = api.set_config(cfg, "damage.softening", softening)
     if width is not None:
@@ -55,6 +60,8 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.02, seed=2010
         "SYNTHETIC": "jaxsph-generated trace for tests and demos; NOT the Panov (2006) measurement",
         "generator": "python -m calibration.make_synthetic",
         "damage_model": model, **({} if softening is None else {"damage_softening": softening}),
+        "damage_settings": ", ".join(f"{k} = {v}" for k, v in sorted(cfg["damage"].items())
+                                     if k not in ("model", "spall_strength", "d_crit", "smooth", "width")),
         "damage_mode": "hard" if width is None else f"differentiable, width {width}",
         "spall_strength": f"{spall_strength} GPa", "d_crit": f"{d_crit} cm",
         "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{sig:.6g} GPa ({noise:.3g} of peak)",
@@ -71,7 +78,7 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     for k, v in DEFAULTS.items():
         ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
-    ap.add_argument("--model", default="cochran-banner")
+    ap.add_argument("--model", default=None, help="damage law (default: the fit's, the nonlocal law)")
     ap.add_argument("--softening", default=None, help="damage.softening of the generator (default: the problem's)")
     ap.add_argument("--width", type=float, default=None,
                     help="generate with the differentiable model of this width (default: the hard model)")

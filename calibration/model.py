@@ -58,11 +58,15 @@ class SpallModel:
         End of the modelled trace (µs).
     gauge : str
         Gauge name (default ``pmma_3``).
+    smooth : bool
+        The differentiable mode (default).  ``False`` runs the hard model the
+        same way — pure, ``vmap``-able over parameters, not differentiable:
+        :class:`calibration.reference.HardReference`.
     """
 
     def __init__(self, cfg, t_split: float = 3.5, t_end: float = 9.5, gauge: str = "pmma_3",
-                 checkpoint: bool = True):
-        cfg = api.set_config(cfg, "damage.smooth", True)
+                 checkpoint: bool = True, smooth: bool = True):
+        cfg = api.set_config(cfg, "damage.smooth", bool(smooth))
         cfg = api.set_config(cfg, "run.t_end", f"{t_end} us")
         self.cfg = cfg
         sim = api.build(cfg)

@@ -139,6 +139,62 @@ def _memory_caps(lines):
     return table
 
 
+def _fit_resolution(data):
+    """``benchmarks/fit_resolution.py`` output: discretisation error against the signatures, and the bias."""
+    sp = data["spacings_mm"]
+    h, fine = data["fit_spacing_mm"], sp[-1]
+    out = []
+    for r in data["rms"]:
+        out.append([r["window"], _g(r["tau_us"]), " / ".join(_g(x) for x in r["rms_halving_on"]),
+                    " / ".join(_g(x) for x in r["rms_halving_off"]), _g(r["rms_fit_to_finest"]),
+                    f"{_g(r[f'sig5@{h:g}'])} / {_g(r[f'sig5@{fine:g}'])}",
+                    f"{_g(r[f'dc5@{h:g}'])} / {_g(r[f'dc5@{fine:g}'])}", _g(r[f"dt2@{h:g}"])])
+    pairs = " / ".join(f"{a:g}→{b:g}" for a, b in zip(sp, sp[1:]))
+    head = ["window", "filter τ (µs)", f"RMS halving {pairs} (GPa)", "same, damage off", f"{h:g} vs {fine:g} mm",
+            f"Σ +5 % at {h:g} / {fine:g} mm", f"D_crit +5 % at {h:g} / {fine:g} mm", f"Δt/2 at {h:g} mm"]
+    t1 = _table(head, out, ["---"] + ["---:"] * 7)
+    b = [[f"{x['model_mm']:g} mm", f"{x['data_mm']:g} mm", f"{100 * x['sigma_rel']:+.1f} %",
+          f"{100 * x['d_crit_rel']:+.1f} %", f"{x['t_shift_us']:+.4f}", _g(x["rms_data_GPa"]),
+          _g(x["rms_after_fit_GPa"])] for x in data["linearised_bias"]]
+    t2 = _table(["model", "trace of", "Σ", "D_crit", "t_shift (µs)", "RMS before (GPa)", "RMS after (GPa)"], b)
+    return t1 + "\n\nLinearised fit of a noise-free trace of another spacing:\n\n" + t2
+
+
+def _coverage(data):
+    """``benchmarks/calibration_coverage.py`` output: bias and 95 % coverage."""
+    s = data["settings"]
+    out = []
+    for name, summ in [("all", data["all"])] + [(f"truth {i + 1}", t) for i, t in enumerate(data["per_truth"])]:
+        for n, v in summ.items():
+            unit = "%" if v["bias_unit"] == "relative" else "µs"
+            f = 100.0 if unit == "%" else 1.0
+            out.append([name, n, f"{f * v['mean_bias']:+.2f} {unit}", f"{f * v['rms_error']:.2f} {unit}",
+                        f"{v['coverage_stat']:.2f}", f"{v['coverage_total']:.2f}", v["n"]])
+    head = ["set", "parameter", "mean bias", "RMS error", "95 % coverage (statistical)",
+            "95 % coverage (with discretisation)", "fits"]
+    return (_table(head, out, ["---", "---"] + ["---:"] * 5)
+            + f"\n\nTwins at {s['twin_spacing']:g} mm, fitted at {s['fit_spacing']:g} mm corrected to "
+              f"{s['reference']} mm, noise {s['noise']:g} GPa, truths {s['truths']}, {s['seeds']} seeds each.")
+
+
+def _fit_json(data):
+    """A ``fit.json`` of ``python -m calibration.fit_spall``: the levels and the fitted values."""
+    names = list(data["fitted"])
+    out = []
+    for lv in data.get("levels", []):
+        where = "plain fit" if lv["spacing_mm"] is None else f"corrected to {lv['spacing_mm']:g} mm"
+        out.append([where] + [_g(lv["theta"][n], 4) for n in names] + [len(lv["outer"])])
+    t1 = _table(["level"] + names + ["outer iterations"], out, ["---"] + ["---:"] * (len(names) + 1))
+    f = data["fitted"]
+    rows = [[n, _g(f[n]["value"], 4), f[n]["unit"], _g(f[n]["stderr_statistical"], 2),
+             _g(f[n]["discretisation"], 2), _g(f[n].get("settling"), 2), _g(f[n]["stderr"], 2)] for n in names]
+    t2 = _table(["parameter", "fitted", "unit", "statistical σ", "discretisation", "settling", "total σ"], rows,
+                ["---", "---:", "---", "---:", "---:", "---:", "---:"])
+    return (t1 + "\n\n" + t2 + f"\n\nConverged: {data['converged']} ({data['reason']}); wall "
+            f"{data['wall_s']:.0f} s, {data['forward_evaluations']} forward and {data['gradient_evaluations']} "
+            "Jacobian evaluations of the model.")
+
+
 def render_table(rel):
     path = ROOT / rel
     if path.is_dir():
@@ -151,6 +207,12 @@ def render_table(rel):
         body = _peer(data)
     elif "rows" in data:
         body = _scaling(data)
+    elif "linearised_bias" in data:
+        body = _fit_resolution(data)
+    elif "per_truth" in data:
+        body = _coverage(data)
+    elif "fitted" in data and "levels" in data:
+        body = _fit_json(data)
     else:
         raise ValueError(f"docs/hooks.py: no table renderer for {rel}")
     return body + f"\n\n*(rendered from `{rel}`)*"

@@ -93,26 +93,25 @@ def test_flags_before_t_split_are_refused():
         SpallModel(api.config_for("panov", **COARSE), t_split=5.5, t_end=6.0)
 
 
+TWIN_TRUTH = {"spall_strength": 1.2, "d_crit": 0.007, "t_shift": 0.3}
+
+
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory):
-    """A twin experiment small enough for CI: the hard model at 0.05 mm
-    generates the trace (Σ = 1.2 GPa, D_crit = 0.007 cm, offset 0.3 µs, 2 ns
-    sampling, 2 % noise); the smooth model at 0.1 mm (2× coarser) fits it
-    with L-BFGS from Σ = 0.8 GPa, D_crit = 0.012 cm, t_shift = 0 (capped at
-    6 iterations: measured, the loss is down 45× and the shift within
-    0.03 µs by then), and a 2 × 2 landscape (its corners are the 4 × 4 grid's: the
-    output is tested, not its resolution; CI time, issue #10)."""
+    """A twin experiment small enough for CI, through the default fit: the
+    hard model (the default law) at 0.05 mm makes the trace (Σ 1.2 GPa,
+    D_crit 0.007 cm, offset 0.3 µs, 2 ns sampling, noise 0.01 GPa); the
+    differentiable model at 0.1 mm, defect-corrected to the hard model at
+    0.05 mm, fits it from the default start (Σ 0.8 GPa, D_crit 0.012 cm, the
+    arrival-aligned shift), with a 2 × 2 landscape (the output is tested,
+    not its resolution)."""
     from calibration.make_synthetic import generate
 
     d = tmp_path_factory.mktemp("twin")
-    t, y, h = generate(spacing=0.05, t_end=7.0)
+    t, y, h = generate(spacing=0.05, t_end=7.0, noise=0.01)
     write_trace_csv(d / "trace.csv", t, y, h)
-    # optax's L-BFGS adds an int32 memory index to an int64 arange under x64
-    # (optax/_src/transform.py, _precondition_by_lbfgs), which the suite's
-    # strict promotion refuses: standard promotion for the fit only
-    with jax.numpy_dtype_promotion("standard"):
-        out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, max_iter=6, landscape_n=2,
-                                init={"t_shift": 0.0}, log=lambda *a: None)
+    out = fit_spall.run_fit(str(d / "trace.csv"), str(d / "fit"), spacing_mm=0.1, references=(0.05,), max_iter=10,
+                            landscape_n=2, log=lambda *a: None)
     return d, out
 
 
@@ -130,25 +129,90 @@ def test_initial_shift_aligns_the_arrivals():
     assert fit_spall.initial_shift(t, 0.0 * model, t_meas, meas)[0] is None  # no arrival in the model
 
 
-def test_twin_fit_writes_outputs_and_finds_the_shift(twin):
-    """fit.json carries values with units, loss history, counts, wall time,
-    uncertainties and the Σ–D_crit correlation; fit.png and landscape.png
-    exist; the loss fell by more than 10× from the start; the time offset
-    is found within 0.05 µs.  (Σ and D_crit: see the README's calibration
-    section — at 2× coarser resolution they are biased, and the two are
-    strongly anti-correlated.)"""
+def test_twin_fit_writes_outputs_and_recovers_the_truth(twin):
+    """fit.json carries values with units, loss history, the levels of the
+    correction, counts, wall time, uncertainties and the Σ–D_crit
+    correlation; fit.png and landscape.png exist.  The defect-corrected fit
+    fits the hard model that made the trace, so it recovers the truth: each
+    parameter within two reported standard errors and Σ, D_crit within 5 %
+    (the criterion of the calibration issue; without the correction the
+    model at 0.1 mm is biased by its resolution and its smooth mode —
+    measured at 0.05 mm against a 0.025 mm twin, Σ −17 %)."""
     d, out = twin
     s = json.loads((d / "fit" / "fit.json").read_text())
     for k in ("fitted", "history", "iterations", "forward_evaluations", "gradient_evaluations", "wall_s",
-              "correlation", "landscape", "acoustic_cross_check"):
+              "correlation", "landscape", "acoustic_cross_check", "levels"):
         assert k in s, k
     assert (d / "fit" / "fit.png").exists() and (d / "fit" / "landscape.png").exists()
     assert s["fitted"]["spall_strength"]["unit"] == "GPa" and s["fitted"]["d_crit"]["unit"] == "cm"
-    assert s["history"][-1]["loss"] < 0.1 * s["history"][0]["loss"]
-    assert s["fitted"]["t_shift"]["value"] == pytest.approx(0.3, abs=0.05)
+    assert s["model"]["references_mm"] == [0.05] and s["model"]["damage_model"] == "cochran-banner-nonlocal"
+    assert s["converged"], s["reason"]
     c = np.asarray(s["correlation"]["matrix"])
     assert c.shape == (3, 3) and np.allclose(np.diag(c), 1.0)
-    assert all(np.isfinite(v["stderr"]) for v in s["fitted"].values())
+    for n, truth in TWIN_TRUTH.items():
+        f = s["fitted"][n]
+        assert np.isfinite(f["stderr"]) and f["stderr"] > 0, n
+        assert abs(f["value"] - truth) <= 2.0 * f["stderr"], (n, f)
+        if n != "t_shift":
+            assert abs(f["value"] / truth - 1.0) <= 0.05, (n, f)
+
+
+def test_first_order_correction_makes_the_model_the_reference(coarse_model):
+    """The corrected model equals the reference at θ* on every sample (to
+    round-off); the fit of the reference's own noise-free trace
+    (fit_corrected: a plain fit of the cheap model, LM on the reference,
+    the correction at the end) returns the reference's parameters.  The "reference" is the same model with Σ read 10 % higher
+    and D_crit 10 % lower — a closed-form stand-in for a finer hard run:
+    its best fit of its own trace at θ_true is θ_true, where the plain
+    model finds about (1.1 Σ, 0.9 D_crit)."""
+    m = coarse_model
+    scaled = jax.jit(lambda s, d: m.trace({"spall_strength": 1.1 * s, "d_crit": 0.9 * d}))
+
+    class Scaled:
+        spacing_mm, n_runs, wall_s = 0.0, 0, 0.0
+
+        def trace(self, th, t_grid):
+            y = scaled(float(th["spall_strength"]), float(th["d_crit"]))
+            return np.interp(t_grid, m.time, np.asarray(y))
+
+        def traces(self, ths, t_grid):
+            return np.stack([self.trace(th, t_grid) for th in ths])
+
+    ref = Scaled()
+    truth = {"spall_strength": 1.1, "d_crit": 0.0065}
+    t_meas = np.arange(2.0, 6.2, 0.002)
+    y_meas = ref.trace(truth, t_meas + 0.1)
+    names = ["spall_strength", "d_crit", "t_shift"]
+    prob = fit_spall.Fit(m, t_meas, y_meas, names, window=(2.5, 6.0))
+    star = {"spall_strength": 1.0, "d_crit": 0.007, "t_shift": 0.1}
+    prob.correction, _ = fit_spall._first_order_correction(prob, ref, star, 0.02)
+    mp = {k: star[k] for k in ("spall_strength", "d_crit")}
+    y_c = np.asarray(prob.corrected(m.trace(mp), mp, prob.correction))
+    np.testing.assert_allclose(y_c, ref.trace(star, np.asarray(m.time)), atol=1e-12)
+    res = fit_spall.fit_corrected(prob, {**star, "t_shift": 0.1}, [ref], max_outer=10, log=lambda *a: None)
+    assert res["levels"][-1]["settled"]
+    assert res["theta"]["spall_strength"] == pytest.approx(1.1, rel=0.005)
+    assert res["theta"]["d_crit"] == pytest.approx(0.0065, rel=0.005)
+    assert res["theta"]["t_shift"] == pytest.approx(0.1, abs=0.002)
+
+
+def test_hard_reference_is_the_drivers_hard_run():
+    """The defect correction's reference (the hard model as one vmapped
+    scan after the pre-run) is the ordinary driver's hard run: the same
+    trace to round-off (measured 2e-13 GPa at 0.1 mm), and a batch gives
+    each member the trace of its own parameters."""
+    from calibration.reference import HardReference
+
+    cfg = fit_spall._model_config(1, 0.2)
+    ref = HardReference(cfg, 0.2, 6.5)
+    a, b = {"spall_strength": 1.1, "d_crit": 0.006}, {"spall_strength": 1.3, "d_crit": 0.008}
+    ys = ref.traces([a, b, a], ref.model.time)
+    run = api.simulate(api.set_config(api.set_config(api.set_config(
+        cfg, "damage.spall_strength", "1.1 GPa"), "damage.d_crit", "0.006 cm"), "run.t_end", "6.5 us"))
+    y = np.interp(ref.model.time, run.time, run.gauge_GPa("pmma_3"))
+    np.testing.assert_allclose(ys[0], y, atol=1e-9)
+    np.testing.assert_array_equal(ys[0], ys[2])
+    assert np.max(np.abs(ys[1] - ys[0])) > 0.01  # Σ and D_crit change the spall signal
 
 
 @pytest.mark.parametrize("content,needle", [

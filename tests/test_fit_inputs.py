@@ -55,9 +55,9 @@ BAD = {
     "time not increasing": (lambda t, y: (_repeat_time(t, 700), y), [],
                             ["line 702: time not strictly increasing (1.398 us then 1.396 us)"]),
     "trace ends inside the window": (lambda t, y: (t[t < 4.0], y[t < 4.0]), [],
-                                     ["fit window 2.29471..5.69471 us is not inside the trace"]),
+                                     ["fit window 2.29483..5.69483 us is not inside the trace"]),
     "window past the trace's end": (lambda t, y: (t, y), ["--window-after", "15"],
-                                    ["fit window 2.29471..17.7947 us is not inside the trace (2.22045e-16..7.7 us)"]),
+                                    ["fit window 2.29483..17.7948 us is not inside the trace (2.22045e-16..7.7 us)"]),
     "too few samples in the window": (lambda t, y: (t[::60], y[::60]), [],
                                       ["only 28 samples in the fit window", f"need at least {MIN_WINDOW_SAMPLES}"]),
     "no stress column": (lambda t, y: (t, y), ["HEADER:time_us,velocity_m_s"], ["no stress column"]),
@@ -137,7 +137,7 @@ def test_arrival_the_shift_bounds_cannot_reach_is_refused_before_the_fit(synthet
     path = _write(tmp_path / "late.csv", t + 1.5, y)
     monkeypatch.setattr(fit_spall, "SpallModel", _ArrivalOnly)
     err = _one_line_error(capsys, fit_spall.main(["--trace", str(path), "--out", str(tmp_path / "o")]))
-    assert "late.csv" in err and "measured arrival at 4.2947 us needs a time shift of -1.1840 us" in err, err
+    assert "late.csv" in err and "measured arrival at 4.2948 us needs a time shift of -1.1845 us" in err, err
     assert "outside the t_shift bounds -1..1 us" in err
 
 
@@ -239,12 +239,12 @@ def test_fit_says_whether_it_reached_the_tolerance(optimizer):
 
 def test_fit_stopped_by_max_iter_says_not_converged(tmp_path, capsys):
     """``--max-iter 1`` on the coarsest cheap model (1-D, 0.25 mm, the time
-    shift only, no landscape; ~30 s): fit.json says ``converged: false`` with
+    shift only, no landscape, no reference; ~30 s): fit.json says ``converged: false`` with
     the reason, the last line of the command says NOT converged."""
     out = tmp_path / "fit"
     with jax.numpy_dtype_promotion("standard"):
         rc = fit_spall.main(["--trace", DATA, "--out", str(out), "--spacing", "0.25", "--params", "t_shift",
-                             "--max-iter", "1", "--landscape", "0"])
+                             "--max-iter", "1", "--landscape", "0", "--reference", "none"])
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     s = json.loads((out / "fit.json").read_text())

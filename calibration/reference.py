@@ -1,0 +1,88 @@
+"""The hard model at a finer spacing, and the correction that carries it into a fit.
+
+The differentiable model at the fit's spacing (:class:`calibration.model.SpallModel`,
+0.05 mm by default) is fast enough to take Jacobians of, but its trace is not
+the trace of the converged scheme: at 0.05 mm the 1-D Panov run's
+``pmma_3`` differs from the 0.0125 mm run by ~0.06 GPa RMS in the fit
+window, ten times what a 5 % change of Σ does (docs/calibration.md,
+*Resolution*), and the smooth mode adds its own bias against the hard
+model.  A fit of that model to a trace of another resolution recovers
+another Σ (linearised: the 0.05 mm model fitting a 0.0125 mm trace moves
+Σ by −45 %).
+
+The fit therefore works with a **defect correction** (multi-fidelity): the
+model it fits is
+
+    y(θ) = y_fit(θ) + δ,     δ = y_ref(θ*) − y_fit(θ*),
+
+where ``y_ref`` is the *hard* model at a finer spacing and ``θ*`` the
+current estimate; ``δ`` is refreshed at each new estimate until ``θ``
+stops moving.  At the fixed point ``y(θ*) = y_ref(θ*)``: the fit is a fit
+of the reference model, while every Jacobian is taken of the cheap one
+(the step is a quasi-Newton step; its convergence rate is the mismatch of
+the two models' sensitivities).  :class:`HardReference` is ``y_ref``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsph import api
+
+from .model import SpallModel
+
+__all__ = ["HardReference"]
+
+
+class HardReference:
+    """The hard (non-differentiable) Panov model at ``spacing_mm`` to
+    ``t_end`` µs: the same configuration as the fit's model (``cfg``) but for
+    the spacing and the differentiable mode.
+
+    Built on :class:`calibration.model.SpallModel` with ``smooth=False``:
+    the parameter-independent run to ``t_split`` once, then one pure
+    ``lax.scan``, so :meth:`traces` runs several parameter sets in one
+    ``vmap``-ed program (the 1-D step is overhead-bound: three runs cost
+    little more than one) and no run after the first compiles.  The
+    driver's hard run (``api.simulate``) is the same computation; the test
+    suite checks the two traces agree."""
+
+    def __init__(self, cfg, spacing_mm: float, t_end: float, gauge: str = "pmma_3", t_split: float = 3.5):
+        cfg = api.set_config(cfg, "sph.spacing", f"{spacing_mm!r} mm")
+        self.model = SpallModel(cfg, t_split=t_split, t_end=t_end, gauge=gauge, checkpoint=False, smooth=False)
+        self.spacing_mm = float(spacing_mm)
+        self.gauge = gauge
+        self.n_runs = 0
+        self.wall_s = 0.0
+        self._batch = None
+
+    def traces(self, thetas, t_grid) -> np.ndarray:
+        """``[len(thetas), len(t_grid)]``: the hard traces (GPa) at each
+        ``theta`` (Σ GPa, D_crit cm; other keys ignored) on ``t_grid`` (µs)."""
+        m = self.model
+        t_grid = np.asarray(t_grid, float)
+        if t_grid[-1] > m.time[-1] + 1e-9:
+            raise ValueError(f"reference run ends at {m.time[-1]:.4g} us, before the grid's {t_grid[-1]:.4g} us")
+        if self._batch is None:
+            def one(s, d):
+                y, over = m.trace_and_overflow({"spall_strength": s, "d_crit": d})
+                return y, over
+
+            self._batch = jax.jit(jax.vmap(one))
+        s = jnp.asarray([float(th["spall_strength"]) for th in thetas])
+        d = jnp.asarray([float(th["d_crit"]) for th in thetas])
+        t0 = time.perf_counter()
+        y, over = self._batch(s, d)
+        y = np.asarray(y)
+        self.wall_s += time.perf_counter() - t0
+        self.n_runs += len(thetas)
+        m.check_overflow(over)
+        return np.stack([np.interp(t_grid, m.time, yy) for yy in y])
+
+    def trace(self, theta: dict, t_grid) -> np.ndarray:
+        """The hard trace at ``theta`` on ``t_grid``."""
+        return self.traces([theta], t_grid)[0]
