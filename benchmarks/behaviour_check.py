@@ -2,8 +2,9 @@
 
 Records (``--record DIR``) or compares against (``--compare DIR``):
 
-- Panov 1-D without damage and with the default damage model (gauges,
-  energies, the final particle state);
+- Panov 1-D without damage and with the rate-form Cochran–Banner law
+  pinned (``damage.model = cochran-banner``, copper's
+  ``[fracture.cochran-banner]``: gauges, energies, the final particle state);
 - the same damage run with the impact speed perturbed by 1e-12 relative:
   the spread that round-off alone produces in the hard damage model (the
   yardstick for "unchanged" where the order of operations changed);
@@ -61,8 +62,9 @@ def runs(skip_twin=False):
     def panov(**kw):
         return _state_arrays(api.simulate(api.config_for("panov", dim=1, **kw)))
 
-    out = {"panov_nodamage": panov(damage__model="none"), "panov_damage": panov(),
-           "panov_damage_perturbed": panov(flyer__velocity=304.0 * (1.0 + 1e-12))}
+    old = dict(damage__model="cochran-banner")  # the law pinned: references recorded before it became a choice
+    out = {"panov_nodamage": panov(damage__model="none"), "panov_damage": panov(**old),
+           "panov_damage_perturbed": panov(flyer__velocity=304.0 * (1.0 + 1e-12), **old)}
     ring = api.simulate(api.config_for("ring", sph__spacing="0.2 mm"))
     r = _state_arrays(ring)
     r["fragment_masses"] = np.asarray(_fragment_masses(ring.sim))

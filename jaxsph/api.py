@@ -20,6 +20,7 @@ import math
 import os
 
 from . import config as C
+from . import registry
 from .precision import require_float64
 from .files import LOCK_NAME, RunLock
 from .output import checkpoint as ckpt
@@ -32,9 +33,14 @@ __all__ = ["config_for", "set_config", "resolve_config", "build", "simulate", "r
 
 
 def config_for(problem: str = "panov", **sets) -> dict:
-    """Default config of ``problem``; keyword ``a__b=value`` or ``dim=`` overrides."""
+    """Default config of ``problem``; keyword ``a__b=value`` or ``dim=`` overrides.
+
+    It holds no fracture key (:data:`jaxsph.registry.FRACTURE_KEYS`): those
+    come from the damaged body's material when the config is resolved
+    (:func:`damage_section`), so a ``damage.*`` key in a config is one that
+    was set."""
     mod = get_problem(problem)
-    cfg = C.defaults(mod.SCHEMA)
+    cfg = C.defaults({k: v for k, v in mod.SCHEMA.items() if k not in registry.FRACTURE_KEYS})
     cfg["problem"] = problem
     for k, v in sets.items():
         path = "run.dim" if k == "dim" else k.replace("__", ".")
@@ -55,21 +61,51 @@ def set_config(cfg: dict, path: str, value) -> dict:
     return out
 
 
+def damage_section(cfg: dict):
+    """``(values, origins)`` of ``cfg``'s damage section: the keys its law
+    reads, in documented units, each defaulting to the damaged body's
+    material (the problem's ``fracture_material``) and then to the schema
+    (:func:`jaxsph.registry.damage_section`); ``({}, {})`` for a problem
+    without damage."""
+    from .materials.library import LIBRARY
+
+    schema = _schema(cfg)
+    if "damage.model" not in schema:
+        return {}, {}
+    flat = C.flatten({k: v for k, v in cfg.items() if k != "problem"})
+    name = get_problem(cfg.get("problem", "panov")).fracture_material(flat)
+    return registry.damage_section(flat, name, LIBRARY.get(name), schema)
+
+
+def _with_damage(cfg: dict) -> dict:
+    """``cfg`` flattened, its fracture keys replaced by its damage section."""
+    flat = C.flatten({k: v for k, v in cfg.items() if k != "problem"})
+    values, _ = damage_section(cfg)
+    return {**{k: v for k, v in flat.items() if k not in registry.FRACTURE_KEYS}, **values}
+
+
 def resolve_config(cfg: dict) -> dict:
-    """Validate and convert to internal units (flat dict)."""
-    body = {k: v for k, v in cfg.items() if k != "problem"}
-    return C.resolve(body, _schema(cfg))
+    """Validate and convert to internal units (flat dict); the damage
+    section as :func:`damage_section` gives it (the keys its law does not
+    read at their schema defaults)."""
+    return C.resolve(_with_damage(cfg), _schema(cfg))
 
 
 def config_toml(cfg: dict) -> str:
     """The full config as TOML (defaults included), units in comments; of
-    each material only the keys its chosen EOS and strength model use."""
+    each material only the keys its chosen EOS and strength model use; of
+    the damage section only the keys its law reads, each with where its
+    value came from (the config, the material's ``[fracture.<law>]`` table
+    or the schema)."""
     schema = _schema(cfg)
-    full = C.defaults(schema)
-    flat = C.flatten(full)
-    flat.update(C.flatten({k: v for k, v in cfg.items() if k != "problem"}))
+    values, origins = damage_section(cfg)
+    flat = C.flatten(C.defaults({k: v for k, v in schema.items() if k not in registry.FRACTURE_KEYS}))
+    flat.update(_with_damage(cfg))
+    order = {k: i for i, k in enumerate(schema)}
+    flat = dict(sorted(flat.items(), key=lambda kv: order.get(kv[0], len(order))))  # the schema's order, gauges last
     nested = C._nest(_chosen_material_keys(flat))
-    return f'problem = "{cfg.get("problem", "panov")}"\n\n' + C.to_toml(nested, schema)
+    notes = {k: o for k, o in origins.items() if k in registry.FRACTURE_KEYS}
+    return f'problem = "{cfg.get("problem", "panov")}"\n\n' + C.to_toml(nested, schema, notes)
 
 
 def _chosen_material_keys(flat: dict) -> dict:

@@ -8,7 +8,7 @@
     jaxsph problems
     jaxsph materials                      # the material database (materials/data/*.toml)
     jaxsph show PROBLEM [--dim N] [--set ...]
-    jaxsph show MATERIAL [--eos MODEL] [--strength MODEL]   # one set's values, units, sources
+    jaxsph show MATERIAL [--eos MODEL] [--strength MODEL] [--fracture LAW]   # one set's values, units, sources
 
 Errors in the input or a failed run check print one line (``error: ...``)
 and exit with status 2 (input) or 3 (run stopped; outputs so far are kept).
@@ -45,8 +45,9 @@ def _parser():
     r.add_argument("--dim", type=int, choices=(1, 2, 3),
                    help="spatial dimension, run.dim (default: the problem's, 1 for panov, 2 for ring, 3 for taylor)")
     r.add_argument("--damage", metavar="LAW",
-                   help="damage growth law, damage.model: none, cochran-banner, linear, ... (default: the problem's, "
-                        "cochran-banner for panov and ring; `jaxsph show PROBLEM` lists the choices)")
+                   help="damage growth law, damage.model: none, cochran-banner, cochran-banner-nonlocal, linear, ... "
+                        "(default: the damaged body's material's, cochran-banner-nonlocal for copper in panov, "
+                        "cochran-banner for the ring; `jaxsph show PROBLEM` lists the choices)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config key, repeatable, e.g. --set flyer.velocity='300 m/s' "
                         "(default: none; keys and units: `jaxsph show PROBLEM`)")
@@ -71,6 +72,7 @@ def _parser():
                    help="problem: override one config key, repeatable (default: none)")
     s.add_argument("--eos", help="material: the EOS set to show (default: the file's default)")
     s.add_argument("--strength", help="material: the strength set to show (default: the file's default)")
+    s.add_argument("--fracture", help="material: the fracture law whose table to show (default: the file's default)")
     pt = sub.add_parser("point", help="drive one material along a strain path (no SPH): flow curve CSV and plot")
     pt.add_argument("material", help="library name (see `jaxsph materials`)")
     pt.add_argument("--path", default="uniaxial-stress", choices=("uniaxial-strain", "uniaxial-stress", "pure-shear"),
@@ -181,11 +183,13 @@ def _list_materials():
         print(f"{name:26s} eos={e['eos']:10s} strength={e['strength']:16s} [{sets}] [{var}]  {e.title}")
 
 
-def _show_material(name, eos=None, strength=None):
+def _show_material(name, eos=None, strength=None, fracture=None):
     """The values of one set of ``name`` (only the keys of the chosen EOS,
-    strength and thermal block), each with its unit and source."""
+    strength and thermal block, and of its fracture law), each with its unit
+    and source."""
     from .config import ConfigError
     from .materials.library import EOS_MODELS, LIBRARY, STRENGTH_MODELS, THERMAL_KEYS, material_keys
+    from .registry import DAMAGE_SCHEMA
 
     e, keys = LIBRARY[name], material_keys()
     chosen = {"eos": eos or e["eos"], "strength": strength or e["strength"]}
@@ -223,6 +227,22 @@ def _show_material(name, eos=None, strength=None):
         print("\n".join(lines(list(THERMAL_KEYS))))
     else:
         print("[thermal]  none (cp = 0: temperature is not particle state)")
+    law = fracture or e.fracture_law
+    if law is None:
+        print("[fracture]  none (a run's damage.* keys take the schema's defaults)")
+        return
+    if law not in e.fracture:
+        raise ConfigError(f"material {name!r} has no fracture table {law!r}; its tables: "
+                          f"{', '.join(e.fracture) or 'none'}")
+    print(f"[fracture.{law}]  (the damage.* defaults of a run with damage.model = {law}; "
+          f"tables: {', '.join(e.fracture)}; default: {e.fracture_law})")
+    for k, v in e.fracture[law].items():
+        key = DAMAGE_SCHEMA[f"damage.{k}"]
+        print(f"  {k:16s} = {v!s:12s} {key.unit:10s} # {key.doc}")
+    for s_ in dict.fromkeys(e.fracture_sources[law].values()):
+        which = [k for k, x in e.fracture_sources[law].items() if x == s_]
+        label = "source" if len(which) == len(e.fracture[law]) else f"source of {', '.join(which)}"
+        print(f"  {label}: {s_}")
 
 
 def _config(target, dim, sets, damage=None):
@@ -324,14 +344,14 @@ def main(argv=None):
             from .materials.library import LIBRARY
 
             if args.target in LIBRARY and args.target not in PROBLEMS:
-                _show_material(args.target, args.eos, args.strength)
+                _show_material(args.target, args.eos, args.strength, args.fracture)
                 return 0
             if not args.target.endswith(".toml") and args.target not in PROBLEMS:
                 raise ConfigError(f"unknown problem or material {args.target!r}; problems: {', '.join(PROBLEMS)}; "
                                   f"materials: {', '.join(LIBRARY)}")
-            if args.eos or args.strength:
-                raise ConfigError("--eos/--strength choose a material's set; for a problem use "
-                                  "--set materials.NAME.eos=...")
+            if args.eos or args.strength or args.fracture:
+                raise ConfigError("--eos/--strength/--fracture choose a material's set; for a problem use "
+                                  "--set materials.NAME.eos=... or --set damage.model=...")
             print(api.config_toml(_config(args.target, args.dim, args.set)), end="")
             return 0
         res = _run(args, argv)

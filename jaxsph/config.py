@@ -22,7 +22,8 @@ from typing import Any
 
 from . import units as U
 
-__all__ = ["Key", "ConfigError", "defaults", "resolve", "set_value", "parse_set", "to_toml", "flatten", "load_toml"]
+__all__ = ["Key", "ConfigError", "defaults", "resolve", "resolve_key", "set_value", "parse_set", "to_toml", "flatten",
+           "load_toml"]
 
 
 class ConfigError(ValueError):
@@ -111,7 +112,8 @@ def set_value(cfg: dict, schema: dict, path: str, value) -> dict:
     return _nest(flat)
 
 
-def _resolve_one(path, key: Key, value):
+def resolve_key(path, key: Key, value):
+    """One value of ``key`` (at ``path``) in internal units, checked as :func:`resolve` checks it."""
     if key.kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{path} = {value!r}: expected true or false")
@@ -166,7 +168,7 @@ def resolve(cfg: dict, schema: dict) -> dict:
         if path not in schema:
             raise _unknown(path, schema)
     for path, key in schema.items():
-        out[path] = _resolve_one(path, key, flat.get(path, key.default))
+        out[path] = resolve_key(path, key, flat.get(path, key.default))
     return out
 
 
@@ -211,8 +213,10 @@ def _toml_value(v):
     return str(v)
 
 
-def to_toml(cfg: dict, schema: dict) -> str:
-    """TOML text of a config with every key's unit and doc as a comment."""
+def to_toml(cfg: dict, schema: dict, notes: dict | None = None) -> str:
+    """TOML text of a config with every key's unit and doc as a comment
+    (and ``notes[path]`` after it, where given)."""
+    notes = notes or {}
     flat = flatten(cfg)
     sections: dict = {}
     for path, v in flat.items():
@@ -229,5 +233,7 @@ def to_toml(cfg: dict, schema: dict) -> str:
                 unit = f"[{key.unit}] " if key.unit else ""
                 ch = f" (one of: {', '.join(map(str, key.choices))})" if key.choices and key.kind is str else ""
                 comment = f"  # {unit}{key.doc}{ch}"
+            if path in notes:
+                comment = (comment or "  #") + f" ({notes[path]})"
             lines.append(f"{name} = {_toml_value(v)}{comment}")
     return "\n".join(lines).lstrip("\n") + "\n"

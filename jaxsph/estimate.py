@@ -145,7 +145,9 @@ def _ring(res):
     R, t, dx = res["ring.radius"], res["ring.thickness"], res["sph.spacing"]
     n_r = max(1, int(round(t / dx)))
     n = sum(int(round(2 * math.pi * (R - 0.5 * t + dx * (k + 0.5)) / dx)) for k in range(n_r))
-    return n, 0, dx, ["ofhc_copper"]
+    from .problems.ring import MATERIAL_NAMES
+
+    return n, 0, dx, list(MATERIAL_NAMES)
 
 
 def _taylor(res, support):

@@ -16,12 +16,13 @@ import jax.numpy as jnp
 
 from . import damage as dmg
 from .boundaries.contact import Contact
-from .config import Key, resolve
+from .config import ConfigError, Key, resolve, resolve_key
 from .precision import require_float64
 from .solvers.tlsph import Hourglass
 
 __all__ = ["DAMAGE_LAWS", "TRACTIONS", "GATES", "AREAS", "BREAKS", "SOFTENINGS", "make_damage", "make_contact",
-           "make_hourglass", "damage_from", "NONLOCAL_TRACTION", "DAMAGE_SCHEMA"]
+           "make_hourglass", "damage_from", "NONLOCAL_TRACTION", "DAMAGE_SCHEMA", "LAW_KEYS", "BOND_KEYS",
+           "OPTION_KEYS", "FRACTURE_KEYS", "damage_keys", "damage_section", "check_fracture_table"]
 
 # damage.model
 DAMAGE_LAWS = {
@@ -101,6 +102,110 @@ DAMAGE_SCHEMA = {
     "damage.nonlocal_traction": Key(False, doc="initiation from the stress averaged over damage.length", kind=bool),
     "damage.region": Key("target", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str),
 }
+
+
+# ---- which damage.* keys a law reads (the truth: the constructors above and the damage/ classes) ------------
+# the keys of each law itself (damage.area: the laws whose void-opening rate is a volume rate over an area)
+LAW_KEYS = {
+    "none": (),
+    "linear": ("damage.steps_to_failure",),
+    "cochran-banner": ("damage.d_crit", "damage.volume", "damage.area"),
+    "cochran-banner-volume": ("damage.d_crit", "damage.area"),
+    "cochran-banner-thesis": ("damage.d_crit", "damage.area"),
+    "cochran-banner-total": ("damage.d_crit", "damage.area"),
+    "mod-a": ("damage.d_crit", "damage.area"),
+    "mod-b": ("damage.d_crit",),
+    "cochran-banner-nonlocal": ("damage.d_crit", "damage.length"),
+}
+# read by every bond-damage law (BondDamage's parts; scatter and seed by the builder's flaw field)
+BOND_KEYS = ("damage.spall_strength", "damage.initiation", "damage.nonlocal_traction", "damage.growth", "damage.break",
+             "damage.softening", "damage.overstress", "damage.isolate_below", "damage.smooth", "damage.width",
+             "damage.scatter", "damage.seed")
+# (option key, value) -> the keys that value makes read (if the option itself is read)
+OPTION_KEYS = {("damage.area", "constant"): ("damage.constant_area",), ("damage.break", "angular"): ("damage.theta",),
+               ("damage.nonlocal_traction", True): ("damage.length",)}
+# read whatever the law: the law itself, and the bodies it acts on (the problem's set-up)
+ALWAYS_KEYS = ("damage.model", "damage.region")
+# the keys whose default is the material's (its [fracture.<law>] table), else DAMAGE_SCHEMA's
+FRACTURE_KEYS = tuple(k for k in DAMAGE_SCHEMA if k != "damage.region")
+# run choices, not material data: a [fracture.<law>] table may not set them
+_NOT_MATERIAL = ("damage.model", "damage.region", "damage.smooth", "damage.width", "damage.seed")
+
+
+def damage_keys(law: str, value) -> tuple[str, ...]:
+    """The ``damage.*`` keys that ``law`` reads, in :data:`DAMAGE_SCHEMA`
+    order; ``value(key)`` is the value of an option key (``damage.area``,
+    ``damage.break``, ``damage.nonlocal_traction``) where it decides."""
+    read = set(ALWAYS_KEYS) | set(LAW_KEYS[law]) | (set(BOND_KEYS) if LAW_KEYS[law] else set())
+    for (opt, choice), keys in OPTION_KEYS.items():
+        if opt in read and value(opt) == choice:
+            read |= set(keys)
+    return tuple(k for k in DAMAGE_SCHEMA if k in read)
+
+
+def _readable(law):
+    """Every key ``law`` reads under some choice of its options."""
+    base = damage_keys(law, lambda k: None)
+    return tuple(k for k in DAMAGE_SCHEMA
+                 if k in base or any(o in base and k in ks for (o, _), ks in OPTION_KEYS.items()))
+
+
+def check_fracture_table(name, law, table, schema=DAMAGE_SCHEMA):
+    """``ValueError`` naming the material ``name`` for a ``[fracture.<law>]``
+    table of an unknown law, with a key that law never reads or a run choice
+    (``damage.smooth``, ...), or with a value its key refuses."""
+    where = f"material {name} [fracture.{law}]"
+    if law not in DAMAGE_LAWS:
+        raise ValueError(f"{where}: no damage law {law!r} (known: {', '.join(DAMAGE_LAWS)})")
+    allowed = [k[len("damage."):] for k in _readable(law) if k not in _NOT_MATERIAL]
+    for k, v in table.items():
+        if k not in allowed:
+            raise ValueError(f"{where}: {k!r} is not a material key of that law (its keys: {', '.join(allowed)})")
+        try:
+            resolve_key("damage." + k, schema["damage." + k], v)
+        except ConfigError as e:
+            raise ValueError(f"{where}: {e}") from None
+
+
+def damage_section(flat: dict, name, entry, schema=DAMAGE_SCHEMA):
+    """The ``damage.*`` values of a run (documented units, as a config
+    holds them) and where each came from: ``(values, origins)``, both keyed
+    by the keys the law reads (:func:`damage_keys`); an origin is ``"set"``,
+    ``"from NAME [fracture.LAW]"``, ``"the default law of NAME"`` or
+    ``"schema default"``.
+
+    ``flat`` is the user's config (flattened); ``entry`` the library entry of
+    the damaged body's material (``name``; ``None``: no material).
+    ``damage.model`` defaults to the material's law (``entry.fracture_law``),
+    every other key to the material's ``[fracture.<law>]`` value, then to
+    the schema's default.  A key the user set (``flat``) that the law does
+    not read is a :class:`ConfigError` naming the key and the law."""
+    fracture = entry.fracture if entry is not None else {}
+    default_law = entry.fracture_law if entry is not None else None
+    law = flat.get("damage.model", default_law or schema["damage.model"].default)
+    law = resolve_key("damage.model", schema["damage.model"], law)  # an unknown law: the schema's one line
+    table = fracture.get(law, {})
+    if table:
+        check_fracture_table(name, law, table, schema)
+
+    def pick(k):
+        if k in flat:
+            return flat[k], "set"
+        if k == "damage.model" and default_law is not None:
+            return law, f"the default law of {name}"
+        if k[len("damage."):] in table:
+            return table[k[len("damage."):]], f"from {name} [fracture.{law}]"
+        return schema[k].default, "schema default"
+
+    read = damage_keys(law, lambda k: pick(k)[0])
+    for k in flat:
+        if k.startswith("damage.") and k not in read:
+            only = [f"{o} = {c!r}" for (o, c), ks in OPTION_KEYS.items() if k in ks and o in read]
+            why = f" (it is read only with {only[0]})" if only else ""
+            raise ConfigError(f"{k} is set, but damage.model = {law!r} does not read it{why}; "
+                              "`jaxsph show PROBLEM --set damage.model=...` lists the keys of a law")
+    picked = {k: pick(k) for k in read}
+    return {k: v for k, (v, _) in picked.items()}, {k: o for k, (_, o) in picked.items()}
 
 
 def make_damage(res, f) -> dmg.AbstractDamage:

@@ -64,8 +64,8 @@ def test_a_new_strength_model_is_one_class_and_one_registry_entry(monkeypatch):
 
 @pytest.mark.parametrize("choices", [
     dict(damage__model="mod-a", damage__initiation="thesis", damage__break="maximum", damage__softening="stress"),
-    dict(damage__model="mod-b", damage__area="constant", damage__constant_area="1e-4 cm^2", damage__break="angular",
-         damage__theta=40.0, damage__softening="reference", damage__growth="traction"),
+    dict(damage__model="mod-b", damage__break="angular", damage__theta=40.0, damage__softening="reference",
+         damage__growth="traction"),
     dict(damage__model="cochran-banner-total", damage__area="interaction", damage__break="bond-break-3"),
     dict(damage__model="cochran-banner", damage__volume="particles", damage__smooth=True, damage__width=0.05,
          contact__rest_length="at-damage"),

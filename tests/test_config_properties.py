@@ -19,7 +19,7 @@ FAST = settings(max_examples=60, deadline=None)
 @given(FINITE)
 def test_a_plain_number_a_bare_string_and_a_unit_string_agree(x):
     key = SCHEMA["flyer.velocity"]  # documented unit m/s; internal cm/µs = 1e4 m/s
-    vals = [C._resolve_one("flyer.velocity", key, v) for v in (x, repr(x), f"{x!r} m/s", f"{x / 1000!r} km/s")]
+    vals = [C.resolve_key("flyer.velocity", key, v) for v in (x, repr(x), f"{x!r} m/s", f"{x / 1000!r} km/s")]
     for v in vals:
         assert v == pytest.approx(x * 1e-4, rel=1e-12, abs=1e-300)
 
@@ -29,7 +29,7 @@ def test_a_plain_number_a_bare_string_and_a_unit_string_agree(x):
 def test_non_finite_values_are_refused_with_one_message(word, unit):
     for v in (word + unit, float(word.lower().replace("+", ""))):
         with pytest.raises(C.ConfigError, match="not a finite number"):
-            C._resolve_one("flyer.velocity", SCHEMA["flyer.velocity"], v)
+            C.resolve_key("flyer.velocity", SCHEMA["flyer.velocity"], v)
 
 
 @FAST

@@ -108,10 +108,12 @@ def test_constant_area_cochran_banner_thesis_one_step():
 @pytest.fixture(scope="module")
 def stretched():
     """Per law: (sim, D after one step) of the target stretched at ε̇ = 0.01/µs
-    (x-velocity ε̇ X), flagged by a tension 2Σ, constant area 0.01 cm²."""
+    (x-velocity ε̇ X), flagged by a tension 2Σ, constant area 0.01 cm²
+    (mod-b reads no area: setting one for it is refused)."""
     out = {}
     for law, D0 in (("mod-a", 0.0), ("mod-b", 0.0), ("cochran-banner-total", 0.1)):
-        sim = _build(1, model=law, area="constant", constant_area="0.01 cm^2")
+        area = {} if law == "mod-b" else dict(area="constant", constant_area="0.01 cm^2")
+        sim = _build(1, model=law, **area)
         out[law] = (sim, _damage_step(sim, _loaded(sim, p=-2 * SIGMA, trd=0.01, rate=0.01, D=D0))[0], D0)
     return out
 

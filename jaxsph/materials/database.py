@@ -2,7 +2,8 @@
 
 Each file holds a material's density, its default model choices, and one
 table per published parameter set (``[eos.<model>]``, ``[strength.<model>]``,
-``[thermal]``), **each with its source**; ``[variants.<tag>]`` overrides some
+``[thermal]``, ``[fracture.<law>]``), **each with its source**;
+``[variants.<tag>]`` overrides some
 values (with their own source) and becomes a library entry of its own,
 ``<file>_<tag>`` — so where a source disagrees with the thesis both are kept
 and the file says which is the default.  A variant may also set a key the
@@ -10,6 +11,14 @@ base entry lacks, if it is a ``[thermal]`` key or a parameter of one of the
 file's model sets (so ``ofhc_copper_jc`` adds ``cp`` while ``ofhc_copper``
 itself stays isothermal).  Values are in the config's
 documented units (``jaxsph show`` prints them with their units).
+
+A ``[fracture.<law>]`` table holds the ``damage.*`` values of one damage
+law for this material (key names without ``damage.``: ``spall_strength``,
+``d_crit``, ``growth``, ...); ``default.fracture`` names the material's
+law.  They are not material config keys: a run's ``damage.*`` keys default
+to them (:func:`jaxsph.registry.damage_section`, which also checks that a
+table sets only keys its law reads).  A variant may set ``fracture`` (its
+law) and any key of that law's table in the base file, overriding it there.
 
 :func:`load` reads the files once (a pure loader: the keys each model
 allows come from :mod:`jaxsph.materials.library`, which calls it);
@@ -30,8 +39,10 @@ class Entry(dict):
     """A flat material entry (key -> value) with ``.sources`` (key -> source),
     ``.title``, ``.sets`` (``{"eos": [...], "strength": [...]}``),
     ``.set_sources`` (``"eos.jwl"`` -> the table's source, tables without
-    keys included), ``.file`` (the data file's stem) and ``.variant`` (its
-    tag, or ``None``)."""
+    keys included), ``.file`` (the data file's stem), ``.variant`` (its
+    tag, or ``None``), ``.fracture`` (law -> ``{key: value}`` of its
+    ``[fracture.<law>]`` table), ``.fracture_sources`` (law -> ``{key:
+    source}``) and ``.fracture_law`` (the default law, or ``None``)."""
 
     sources: dict
     title: str
@@ -40,6 +51,9 @@ class Entry(dict):
     note: str
     file: str
     variant: str | None
+    fracture: dict
+    fracture_sources: dict
+    fracture_law: str | None
 
 
 def _entry(name, raw, params_of):
@@ -50,9 +64,18 @@ def _entry(name, raw, params_of):
     if "rho0" not in raw or "default" not in raw:
         raise ValueError(f"{where0}: needs rho0 and default = {{ eos = ..., strength = ... }}")
     out["rho0"], src["rho0"] = raw["rho0"], raw.get("source", "")
-    out.sets = {kind: sorted(raw.get(kind, {})) for kind in ("eos", "strength")}
-    out.set_sources = {f"{kind}.{model}": tab.get("source", "") for kind in ("eos", "strength")
+    out.sets = {kind: sorted(raw.get(kind, {})) for kind in ("eos", "strength", "fracture")}
+    out.set_sources = {f"{kind}.{model}": tab.get("source", "") for kind in ("eos", "strength", "fracture")
                        for model, tab in raw.get(kind, {}).items()}
+    out.fracture, out.fracture_sources = {}, {}
+    for law, tab in raw.get("fracture", {}).items():
+        if "source" not in tab:
+            raise ValueError(f"{where0} [fracture.{law}]: every parameter set cites its source (add source = \"...\")")
+        out.fracture[law] = {k: v for k, v in tab.items() if k not in ("source", "note")}
+        out.fracture_sources[law] = {k: tab["source"] for k in out.fracture[law]}
+    out.fracture_law = raw["default"].get("fracture")
+    if out.fracture_law is not None and out.fracture_law not in out.fracture:
+        raise ValueError(f"{where0}: default fracture = {out.fracture_law!r} has no [fracture.{out.fracture_law}] table")
     tables = [("thermal", None, raw.get("thermal", {}))]
     tables += [(kind, model, tab) for kind in ("eos", "strength") for model, tab in raw.get(kind, {}).items()]
     for kind, model, tab in tables:
@@ -90,11 +113,25 @@ def _variant(name, base, tag, over, params_of):
     var.sources, var.sets, var.set_sources = dict(base.sources), base.sets, base.set_sources
     var.title, var.note = f"{base.title} ({tag})", over.get("note", "")
     var.file, var.variant = name, tag
+    # fracture: the variant's law (``fracture``), and its keys override that law's table
+    var.fracture_law = over.get("fracture", base.fracture_law)
+    if var.fracture_law is not None and var.fracture_law not in base.fracture:
+        raise ValueError(f"{where}: fracture = {var.fracture_law!r} has no [fracture.{var.fracture_law}] table")
+    var.fracture = {law: dict(tab) for law, tab in base.fracture.items()}
+    var.fracture_sources = {law: dict(tab) for law, tab in base.fracture_sources.items()}
+    law_keys = set(base.fracture.get(var.fracture_law, {}))
     for k, v in over.items():
-        if k in ("source", "note"):
+        if k in ("source", "note", "fracture"):
+            continue
+        if k in law_keys:
+            if k in known:
+                raise ValueError(f"{where}: {k!r} is both a material key and a key of [fracture.{var.fracture_law}]")
+            var.fracture[var.fracture_law][k] = v
+            var.fracture_sources[var.fracture_law][k] = over["source"]
             continue
         if k not in known:
-            raise ValueError(f"{where}: {k!r} is not a key of {name} (nor of its models or [thermal])")
+            raise ValueError(f"{where}: {k!r} is not a key of {name} (nor of its models, [thermal] or the "
+                             f"[fracture.{var.fracture_law}] table of its fracture law)")
         if k in ("eos", "strength") and v not in base.sets[k]:
             raise ValueError(f"{where}: {k} = {v!r} has no [{k}.{v}] table")
         var[k], var.sources[k] = v, over["source"]

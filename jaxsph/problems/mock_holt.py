@@ -168,20 +168,16 @@ SCHEMA["run.t_end"] = Key(60.0, "us", "time", "end time of the run", positive=Tr
 SCHEMA["run.output_dt"] = Key(0.25, "us", "time", "interval between records (and crack checks)", positive=True)
 SCHEMA["run.snapshots"] = Key(4, doc="number of pictures of the ring in rings.png", kind=int, positive=True)
 SCHEMA["sph.spacing"] = Key(2.0, "mm", "length", "particle spacing (ring pitch of the radial packing; the thesis' best mesh: 1.9 mm)", positive=True)
-SCHEMA["damage.spall_strength"] = Key(1.5, "GPa", "stress", "spall strength of ARMCO iron (see the problem docstring)",
-                                      positive=True)
-SCHEMA["damage.d_crit"] = Key(0.0007, "cm", "length", "critical void-opening length (the ring problem's value)",
-                              positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged", kind=str)
-SCHEMA["damage.softening"] = Key("reference", doc="as the ring problem", choices=("connectivity", "stress", "reference"),
-                                 kind=str)
 SCHEMA["contact.rest_length"] = Key("at-damage", doc="as the ring problem", choices=("spacing", "at-damage"), kind=str)
 SCHEMA["sph.hourglass"] = Key(1.0, "", "dimensionless", "Ganzenmüller hourglass control alpha (0 = off; without it "
                               "the products' load drives a zero-energy mode of the inner surface: 0.4 mm stops at 7.4 µs, "
                               "and 44-89 % of the wall ends as debris at 2-4 mm)", nonnegative=True)
-SCHEMA["damage.growth"] = Key("flag", doc="the flag is history (the Panov default; the ring's traction gate leaves the "
-                              "spalled wall's bonds partly damaged: energy +25 % at 4 mm, see the docstring)",
-                              choices=("flag", "traction"), kind=str)
+
+
+def fracture_material(flat) -> str:
+    """The library entry whose ``[fracture.<law>]`` tables give the damage defaults: the case's iron."""
+    return CASE
 
 
 def masses_per_length(res):

@@ -57,6 +57,12 @@ SCHEMA = {
 }
 
 
+def fracture_material(flat) -> str:
+    """The library entry whose ``[fracture.<law>]`` tables give the damage
+    defaults: the target's material (``flat``: the config as given)."""
+    return flat.get("target.material", SCHEMA["target.material"].default)
+
+
 def impact_time_us(res) -> float:
     """Run time at which the flyer's surface reaches the target's (µs)."""
     v = res["flyer.velocity"]

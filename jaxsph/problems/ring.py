@@ -88,7 +88,8 @@ from .common import (CONTACT_SCHEMA, DAMAGE_SCHEMA, RUN_SCHEMA, SPH_SCHEMA, buil
 DESCRIPTION = "2-D plane-strain expanding copper ring: fragmentation and fragment counts"
 KIND = "tl"  # built by jaxsph.builder, run by jaxsph.time.driver
 
-MATERIAL_NAMES = ("ofhc_copper",)
+# copper with the ring's fracture settings (materials/data/ofhc_copper.toml, [variants.ring])
+MATERIAL_NAMES = ("ofhc_copper_ring",)
 
 SCHEMA = {
     **RUN_SCHEMA,
@@ -108,24 +109,19 @@ SCHEMA = {
                           positive=True),
     **material_schema(MATERIAL_NAMES),
 }
-# ring defaults: 2-D, a coarser lattice, a longer run, Σ below the flow stress (see module docstring)
+# ring defaults: 2-D, a coarser lattice, a longer run (the fracture settings are its material's, see module docstring)
 SCHEMA["run.dim"] = Key(2, doc="the ring is 2-D plane strain", choices=(2,), kind=int)
 SCHEMA["run.t_end"] = Key(20.0, "us", "time", "end time of the run", positive=True)
 SCHEMA["run.output_dt"] = Key(0.05, "us", "time", "interval between recorded outputs", positive=True)
 SCHEMA["sph.spacing"] = Key(0.2, "mm", "length", "particle spacing", positive=True)
-SCHEMA["damage.spall_strength"] = Key(0.2, "GPa", "stress", "bond traction at which damage starts (just above the "
-                                      "ring's initial flow stress; see the problem docstring)", positive=True)
-SCHEMA["damage.d_crit"] = Key(0.0007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner); a "
-                              "tenth of the Panov value, so flagged bonds fail promptly (see the problem docstring)",
-                              positive=True)
 SCHEMA["damage.region"] = Key("all", doc="bodies whose bonds may be damaged (comma list or 'all')", kind=str)
-SCHEMA["damage.softening"] = Key("reference", doc="damage scales F - I, Ḟ and the force through the reference "
-                                 "correction (a particle held by a few damaged bonds does not measure the crack "
-                                 "opening as its own strain)", choices=("connectivity", "stress", "reference"), kind=str)
 SCHEMA["contact.rest_length"] = Key("at-damage", doc="contact distance of a bonded pair: its length when the bond "
                                     "first took damage", choices=("spacing", "at-damage"), kind=str)
-SCHEMA["damage.growth"] = Key("traction", doc="damage grows only while the bond traction exceeds Σ (release from a "
-                              "crack arrests its neighbours)", choices=("flag", "traction"), kind=str)
+
+
+def fracture_material(flat) -> str:
+    """The library entry whose ``[fracture.<law>]`` tables give the damage defaults: the ring's."""
+    return MATERIAL_NAMES[0]
 
 
 def ring_particles(R, t, dx):
@@ -207,7 +203,7 @@ def build(res):
     # Mott estimate (see the module docstring): fractures spread over the time
     # τ the hardening hoop stress takes to cross the flaws' scatter of Σ; each
     # unloads x(τ) = sqrt(2 Σ τ / (ρ ε̇)) on both sides
-    Ep = res["materials.ofhc_copper.Ep"]
+    Ep = res[f"materials.{MATERIAL_NAMES[0]}.Ep"]
     sig = res["damage.spall_strength"]
     tau = res["ring.flaw_scatter"] * sig / max(4.0 / 3.0 * Ep * rate, 1e-300)
     x_mott = math.sqrt(2.0 * sig * tau / (rho * rate))
