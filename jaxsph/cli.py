@@ -350,8 +350,8 @@ def main(argv=None):
                 raise ConfigError(f"unknown problem or material {args.target!r}; problems: {', '.join(PROBLEMS)}; "
                                   f"materials: {', '.join(LIBRARY)}")
             if args.eos or args.strength or args.fracture:
-                raise ConfigError("--eos/--strength/--fracture choose a material's set; for a problem use "
-                                  "--set materials.NAME.eos=... or --set damage.model=...")
+                raise ConfigError("--eos/--strength choose a material's set (--fracture its fracture table); "
+                                  "for a problem use --set materials.NAME.eos=... or --set damage.model=...")
             print(api.config_toml(_config(args.target, args.dim, args.set)), end="")
             return 0
         res = _run(args, argv)
