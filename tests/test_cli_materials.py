@@ -27,13 +27,16 @@ def test_materials_lists_every_entry(capsys):
 def test_show_material_values_units_sources(capsys, name):
     """Exit 0; every key of the chosen EOS and strength model is printed with
     its value and unit, the sources are the database's; no key of another
-    model appears."""
+    model appears; the default fracture law's table follows, with its sources."""
     assert main(["show", name]) == 0
     out = capsys.readouterr().out
     e, keys = LIBRARY[name], material_keys()
     shown = {ln.split()[0] for ln in out.splitlines() if ln.startswith("  ") and ln.split()[1:2] == ["="]}
     chosen = {"rho0", *EOS_MODELS[e["eos"]].PARAMS, *STRENGTH_MODELS[e["strength"]].PARAMS}
-    assert shown == chosen | ({"T0", "cp", "taylor_quinney"} if e["cp"] > 0 else set())
+    fracture = e.fracture.get(e.fracture_law, {})
+    assert shown == chosen | ({"T0", "cp", "taylor_quinney"} if e["cp"] > 0 else set()) | set(fracture)
+    for src in e.fracture_sources.get(e.fracture_law, {}).values():
+        assert src in out
     for k in chosen:
         line = next(ln for ln in out.splitlines() if ln.split()[:2] == [k, "="])
         assert line.split()[2] == str(e[k]) and keys[k][0] in line
