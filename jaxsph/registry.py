@@ -62,7 +62,9 @@ VOLUMES = ("bond", "particles")
 
 # the config section of the fracture model (re-exported by jaxsph.problems.common), its choices the tables above
 DAMAGE_SCHEMA = {
-    "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage)", choices=tuple(DAMAGE_LAWS), kind=str),
+    # the defaults of this section are the damaged body's material's (damage_section), these only without one
+    "damage.model": Key("cochran-banner", doc="bond damage growth law (--damage; default: the damaged body's "
+                        "material's law)", choices=tuple(DAMAGE_LAWS), kind=str),
     "damage.spall_strength": Key(1.2, "GPa", "stress", "spall strength Σ: a bond is flagged when its traction exceeds it",
                                  positive=True),
     "damage.d_crit": Key(0.007, "cm", "length", "critical void-opening length D_crit (Cochran–Banner)", positive=True),

@@ -39,11 +39,14 @@ with damage it imposes the mirror symmetry on the cracks (a flaw field
 folded into the quadrant), so its fragments are those of a mirror-symmetric
 ring.  Measured numbers: docs/problems.md, *Mock–Holt*.
 
-**Fracture model**: the default rate-form Cochran–Banner bond damage with
+**Fracture model** (the iron's ``[fracture.cochran-banner]``, its default
+law, in ``materials/data/armco_iron.toml``, which cites this docstring;
+``damage.region = all`` and ``contact.rest_length`` are this problem's
+keys): the rate-form Cochran–Banner bond damage with
 the ring problem's settings ``damage.softening = reference``,
 ``contact.rest_length = at-damage``, ``damage.d_crit = 0.0007 cm`` and its
 seeded flaw field (20 % per 0.5 mm of arc; docs/models.md, *Bond damage*), and the
-spall strength of iron.  The growth gate is the Panov default
+spall strength of iron.  The growth gate is the old Panov default
 (``damage.growth = flag``), not the ring's ``traction``: here the reflected
 shock spalls the wall at mid-thickness before it stretches, and with the
 traction gate the spalled bonds stay partly damaged; their weakly held

@@ -22,8 +22,12 @@ problem's default Σ is therefore 0.2 GPa, with a seeded flaw field
 0.5 mm of arc, so the flaws do not change with the spacing), growth gated
 by the present traction at both ends of a bond (``damage.growth =
 traction``: a crack's release arrests its neighbours) — a fracture-machinery
-test, not a copper calibration.  Three further settings are what make it
-run (docs/problems.md, *Ring*, measured there):
+test, not a copper calibration.  The fracture values are the ring's
+material's, ``ofhc_copper_ring`` (``[variants.ring]`` of
+``materials/data/ofhc_copper.toml``, the rate-form ``cochran-banner`` law,
+which cites this docstring); ``damage.region = all`` and
+``contact.rest_length`` are this problem's keys.  Three further settings
+are what make it run (docs/problems.md, *Ring*, measured there):
 
 - ``damage.softening = reference``: the reference correction for every
   bond, so damage scales ``F − I``, ``Ḟ`` and the force alike.  With the
