@@ -56,7 +56,7 @@ def main(argv=None):
             from calibration.loss import default_window
             from calibration.model import SpallModel
             from jaxsph import api
-            cfg = api.config_for("panov", sph__spacing="0.1 mm")
+            cfg = api.config_for("panov", sph__spacing="0.1 mm", damage__model=law)  # the law fitted above
             win = default_window(t, y)
             model = SpallModel(cfg, t_split=3.5, t_end=float(win[1]) + 1.1)
             prob = fit_spall.Fit(model, t, y, ["spall_strength", "d_crit", "t_shift"], window=win)
