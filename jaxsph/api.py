@@ -28,7 +28,7 @@ from .output.writer import RunWriter, make_writable_dir
 from .time.driver import Result, run
 from .problems import get as get_problem
 
-__all__ = ["config_for", "set_config", "resolve_config", "build", "simulate", "resume", "estimate", "load_config",
+__all__ = ["config_for", "set_config", "resolve_config", "damage_section", "build", "simulate", "resume", "estimate", "load_config",
            "config_toml", "check_out", "owned"]
 
 

@@ -201,7 +201,7 @@ def damage_section(flat: dict, name, entry, schema=DAMAGE_SCHEMA):
 
     read = damage_keys(law, lambda k: pick(k)[0])
     for k in flat:
-        if k.startswith("damage.") and k not in read:
+        if k in schema and k.startswith("damage.") and k not in read:  # (an unknown key: resolve's one line)
             only = [f"{o} = {c!r}" for (o, c), ks in OPTION_KEYS.items() if k in ks and o in read]
             why = f" (it is read only with {only[0]})" if only else ""
             raise ConfigError(f"{k} is set, but damage.model = {law!r} does not read it{why}; "

@@ -85,7 +85,8 @@ def nonlocal_mean(y, idx, w):
 
 def _rows(length, X, V0, body):
     idx, w = nonlocal_weights(X, V0, body, float(length))
-    return jnp.asarray(idx, jnp.int32), jnp.asarray(w)
+    # device_put, not jnp.asarray: that lifts a numpy array through a compiled program (tests/test_compilations.py)
+    return jnp.asarray(idx, jnp.int32), jax.device_put(w)
 
 
 class CochranBannerNonlocal(AbstractGrowthLaw):
