@@ -16,7 +16,7 @@ from calibration.traces import write_trace_csv
 from conftest import panov_run
 from jaxsph import api
 
-COARSE = dict(sph__spacing="0.1 mm")
+COARSE = dict(sph__spacing="0.1 mm", damage__model="cochran-banner")  # the law the calibration fits (fit_spall)
 
 
 @pytest.fixture(scope="module")
