@@ -32,7 +32,8 @@ def trace(spacing_mm, sigma, d_crit, width=0.0, softening=None, extra=()):
     ``calibration/fit_spall.py`` passes it); ``extra``: further ``(key, value)``
     config settings (``damage.model`` among them replaces the law)."""
     cfg = api.config_for("panov", dim=1)
-    kv = [("damage.model", "cochran-banner"), ("damage.spall_strength", f"{sigma} GPa"), ("damage.d_crit", f"{d_crit} cm"),
+    kv = [("damage.model", "cochran-banner"),
+          ("damage.spall_strength", f"{sigma} GPa"), ("damage.d_crit", f"{d_crit} cm"),
           ("sph.spacing", f"{spacing_mm} mm"), ("run.output_dt", "0.002 us"), ("run.t_end", "8.0 us")]
     if width:
         kv += [("damage.smooth", True), ("damage.width", width)]

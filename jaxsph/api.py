@@ -28,8 +28,8 @@ from .output.writer import RunWriter, make_writable_dir
 from .time.driver import Result, run
 from .problems import get as get_problem
 
-__all__ = ["config_for", "set_config", "resolve_config", "damage_section", "build", "simulate", "resume", "estimate", "load_config",
-           "config_toml", "check_out", "owned"]
+__all__ = ["config_for", "set_config", "resolve_config", "damage_section", "build", "simulate", "resume", "estimate",
+           "load_config", "config_toml", "check_out", "owned"]
 
 
 def config_for(problem: str = "panov", **sets) -> dict:

@@ -1,4 +1,4 @@
-"""Fracture parameters are a property of the material (issue #27 item 1).
+"""Fracture parameters are a property of the material.
 
 A material file's ``[fracture.<law>]`` tables hold the ``damage.*`` values
 of a law for that material; a run's damage section comes from the material

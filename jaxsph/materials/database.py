@@ -75,7 +75,8 @@ def _entry(name, raw, params_of):
         out.fracture_sources[law] = {k: tab["source"] for k in out.fracture[law]}
     out.fracture_law = raw["default"].get("fracture")
     if out.fracture_law is not None and out.fracture_law not in out.fracture:
-        raise ValueError(f"{where0}: default fracture = {out.fracture_law!r} has no [fracture.{out.fracture_law}] table")
+        raise ValueError(f"{where0}: default fracture = {out.fracture_law!r} has no "
+                         f"[fracture.{out.fracture_law}] table")
     tables = [("thermal", None, raw.get("thermal", {}))]
     tables += [(kind, model, tab) for kind in ("eos", "strength") for model, tab in raw.get(kind, {}).items()]
     for kind, model, tab in tables:
