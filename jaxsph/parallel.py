@@ -64,6 +64,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from . import halo
 from .boundaries.contact import contact_search_radius
 from .config import ConfigError
+from .damage import BondDamage
+from .damage.averaging import CochranBannerNonlocal, NonlocalTraction
 from .output.gauges import gauge_values
 from .state import EXT_FIELDS as _EXT_FIELDS
 from .state import ROW_FIELDS as _ROW_FIELDS
@@ -191,6 +193,13 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     the communication."""
     if sim.geom.F0 is not None or (sim.reference_update is not None and sim.reference_update.threshold > 0):
         raise ValueError("sharding a run with an updated reference configuration (re-referencing) is not supported")
+    dmg = sim.params.damage
+    if isinstance(dmg, BondDamage) and (isinstance(dmg.law, CochranBannerNonlocal)
+                                        or isinstance(dmg.traction, NonlocalTraction)):
+        # its averaging rows [N, M] index the whole body: neither a shard's halo nor the padding carries them
+        raise ConfigError("the nonlocal damage law (damage.model = cochran-banner-nonlocal, copper's default, or "
+                          "damage.nonlocal_traction) does not run sharded: run it on one device, or set "
+                          "damage.model = cochran-banner")
     if contact not in ("rows", "replicated"):
         raise ValueError(f"contact = {contact!r}: 'rows' or 'replicated'")
     halos = default_halos(contact) if halos is None else halos

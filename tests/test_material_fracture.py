@@ -288,3 +288,15 @@ def test_laws_without_an_area_do_not_read_it():
             out.append(np.asarray(D))
         assert out[0].max() > 0 and out[0].tobytes() == out[1].tobytes(), law
     assert math.isfinite(out[0].sum())
+
+
+def test_the_nonlocal_law_is_refused_sharded():
+    """Copper's default law averages over rows that index the whole body,
+    which a shard does not hold: sharding it is one clear error (the
+    rate-form law shards: tests/test_parallel.py)."""
+    from jaxsph import parallel
+
+    sim = api.build(api.config_for("panov", dim=1, sph__spacing="0.5 mm"))
+    with pytest.raises(ConfigError, match="does not run sharded") as e:
+        parallel.shard(sim, 1)
+    assert "\n" not in str(e.value)

@@ -45,8 +45,8 @@ import time
 # (damage, ((devices, halos), ...)): the explicit halos on every case, GSPMD on one of each
 for dmg, ks in (("none", ((2, "explicit"), (4, "explicit"), (2, "gspmd"))), ("bond", ((4, "explicit"), (4, "gspmd")))):
     cfg = api.config_for("panov", dim=1, sph__spacing="0.2 mm", run__t_end="7 us")
-    if dmg == "none":
-        cfg = api.set_config(cfg, "damage.model", "none")
+    # the rate-form law: the nonlocal one (copper's default) is refused sharded (tests/test_material_fracture.py)
+    cfg = api.set_config(cfg, "damage.model", "none" if dmg == "none" else "cochran-banner")
     sim = api.build(cfg)
     r0 = driver.run(sim, 7.0, 0.05)
     rng = np.random.default_rng(1)
@@ -77,7 +77,8 @@ out["cfl"] = msgs
 sys.path.insert(0, "benchmarks")
 import halo as bench
 from jaxsph import halo
-cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "contact.enabled", False)
+cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm", damage__model="cochran-banner"),
+                     "contact.enabled", False)
 s = parallel.shard(api.build(cfg), 2, halos="explicit")
 plan, npad = s.sharding.halo, s.static.n
 low = halo._advance.lower(halo.placed(s.carry, s.sharding.mesh, npad), s.params, plan.geom,
@@ -141,7 +142,8 @@ def test_explicit_halo_compiles_without_full_all_gather(sharded):
 def panov_2d():
     from jaxsph import api
 
-    return api.build(api.config_for("panov", dim=2, sph__spacing="0.5 mm", extrusion__n_transverse=2))
+    return api.build(api.config_for("panov", dim=2, sph__spacing="0.5 mm", extrusion__n_transverse=2,
+                                    damage__model="cochran-banner"))  # the nonlocal law is not sharded
 
 
 def test_halo_plan_remaps_bonds(panov_2d):
