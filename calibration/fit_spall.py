@@ -688,20 +688,20 @@ def expected_plateau_GPa(cfg) -> float:
     return float(2 * zw / (zt + zw) * zf * zt * v / (zf + zt) / 1e9)
 
 
-#: the fracture law the fit's model runs by default: the converging nonlocal law (docs/models.md)
+#: the fracture law the fit's model runs by default — copper's, from its material entry
+#: (``[fracture.cochran-banner-nonlocal]`` of ``jaxsph/materials/data/ofhc_copper.toml``), spelled out for
+#: the benchmarks that set it on other configurations; a test keeps the two equal
 DEFAULT_LAW = (("damage.model", "cochran-banner-nonlocal"), ("damage.growth", "traction"),
                ("damage.softening", "stress"), ("damage.length", "1.0 mm"), ("damage.overstress", 0.5))
 
 
 def _model_config(dim=1, spacing_mm=0.05, damage_model=None, width=None, softening=None, settings=()):
     """The Panov config of the fit's model: ``damage_model`` (default: the
-    nonlocal law of :data:`DEFAULT_LAW`), then ``settings`` (``--set``
-    pairs, any key of the Panov schema)."""
+    target material's law, :data:`DEFAULT_LAW`; another law takes its
+    parameters from the material's table for it), then ``settings``
+    (``--set`` pairs, any key of the Panov schema)."""
     cfg = api.config_for("panov", dim=dim, sph__spacing=f"{spacing_mm} mm")
-    if damage_model is None or damage_model == DEFAULT_LAW[0][1]:
-        for k, v in DEFAULT_LAW:
-            cfg = api.set_config(cfg, k, v)
-    else:
+    if damage_model is not None:
         cfg = api.set_config(cfg, "damage.model", damage_model)
     if damage_model == "cochran-banner-thesis":
         cfg = api.set_config(cfg, "damage.area", "interaction")

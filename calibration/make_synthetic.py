@@ -60,8 +60,6 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.01, seed=2010
         "SYNTHETIC": "jaxsph-generated trace for tests and demos; NOT the Panov (2006) measurement",
         "generator": "python -m calibration.make_synthetic",
         "damage_model": model, **({} if softening is None else {"damage_softening": softening}),
-        "damage_settings": ", ".join(f"{k} = {v}" for k, v in sorted(cfg["damage"].items())
-                                     if k not in ("model", "spall_strength", "d_crit", "smooth", "width")),
         "damage_mode": "hard" if width is None else f"differentiable, width {width}",
         "spall_strength": f"{spall_strength} GPa", "d_crit": f"{d_crit} cm",
         "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{sig:.6g} GPa ({noise:.3g} of peak)",

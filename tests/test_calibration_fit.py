@@ -16,12 +16,21 @@ from calibration.traces import write_trace_csv
 from conftest import panov_run
 from jaxsph import api
 
-COARSE = dict(sph__spacing="0.1 mm", damage__model="cochran-banner")  # the law the calibration fits (fit_spall)
+COARSE = dict(sph__spacing="0.1 mm")  # the default law (copper's: the nonlocal law), the one the fit fits
 
 
 @pytest.fixture(scope="module")
 def coarse_model():
     return SpallModel(api.config_for("panov", **COARSE), t_split=3.5, t_end=6.4)
+
+
+def test_the_fit_runs_the_materials_law():
+    """The fit's model runs copper's default fracture law, and the settings
+    the benchmarks spell out (fit_spall.DEFAULT_LAW) are that law's."""
+    res = api.resolve_config(fit_spall._model_config())
+    for k, v in fit_spall.DEFAULT_LAW:
+        want = api.resolve_config(api.set_config(fit_spall._model_config(), k, v))[k]
+        assert res[k] == want, (k, res[k], want)
 
 
 def test_gradients_match_central_differences(coarse_model):
