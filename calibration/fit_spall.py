@@ -640,6 +640,10 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
     ap.add_argument("--window-after", type=float, default=None,
                     help="window end after the measured arrival, µs (default: calibration.loss.default_window)")
     ap.add_argument("--landscape", type=int, default=8, help="landscape grid size n (n × n; 0 = none; default: 8)")
+    ap.add_argument("--posterior", choices=("nuts",), default=None, help="after the fit, sample the posterior by "
+                    "NUTS (calibration.posterior): posterior.json, corner.png beside fit.json")
+    ap.add_argument("--nuts-samples", type=int, default=200, help="NUTS draws per chain (default 200)")
+    ap.add_argument("--nuts-chains", type=int, default=4, help="NUTS chains (default 4)")
     ap.add_argument("--out", required=True, help="output directory: fit.json, fit.png, landscape.png (required)")
     ap.add_argument("--force", action="store_true", help="overwrite an earlier fit in --out (fit.json, fit.png, "
                     "landscape.png; default: refuse)")
@@ -665,6 +669,10 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
                     init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
                     landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
                     window_after=a.window_after, softening=a.softening)
+            if a.posterior == "nuts":
+                from .posterior import run_from_fit_json
+                run_from_fit_json(a.out, a.trace, dim=a.dim, spacing_mm=a.spacing, damage_model=a.damage, width=a.width,
+                                  softening=a.softening, column=a.column, n_samples=a.nuts_samples, n_chains=a.nuts_chains)
     except (TraceError, CalibrationError, ValueError, OSError, PrecisionError) as e:
         _drop_if_created(a.out, out_existed)
         print(f"error: {e}", file=sys.stderr)
