@@ -656,6 +656,8 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
         # every input checked, and --out opened, before the (minutes-long) fit starts
         init = parse_init(a.init)
         check_options(params, a.window_after, a.max_iter, a.landscape)
+        if a.posterior:
+            __import__("calibration.posterior").posterior.check_options(a.nuts_samples, a.nuts_chains)
         with owned(a.out, [prog] + list(argv or sys.argv[1:])):  # one fit (or run) at a time in --out
             check_out(a.out, a.force)
             require_float64("calibration.fit_spall")

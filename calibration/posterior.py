@@ -47,7 +47,7 @@ from . import fit_spall
 from .uncertainty import laplace
 
 __all__ = ["Param", "fit_params", "NOISE_BOUNDS", "log_density", "forward_mode_gradient", "sample",
-           "sample_fit", "write_outputs", "corner_plot", "run_from_fit_json"]
+           "sample_fit", "write_outputs", "corner_plot", "check_options", "diagnose", "run_from_fit_json"]
 
 #: bounds of the noise σ (GPa), log-uniform prior
 NOISE_BOUNDS = (1e-4, 1.0)
@@ -225,6 +225,9 @@ def sample(residuals, params, theta0, *, n_samples=200, n_warmup=100, n_chains=4
         "start_u": u0, "laplace_cov_u": cov_u,
     }
     log(f"sampling: {out['gradient_evaluations']} gradients in the draws, {out['divergences']} divergences, acceptance {out['acceptance']:.2f}")
+    ok, why = diagnose(out)
+    if not ok:
+        log(f"WARNING: {why}")
     for k, n in enumerate(names):
         log(f"  {n:15s} mean {out['mean'][k]:.6g} std {out['std'][k]:.3g}  ESS {ess[k]:.0f}  R-hat {rhat[k]:.3f}")
     return out
@@ -336,9 +339,32 @@ def summary(post) -> dict:
               "n_samples", "n_warmup", "n_chains", "seed", "max_doublings", "residuals"):
         out[k] = post[k]
     out["step_size"] = np.asarray(post["step_size"]).tolist()
+    out["converged"], out["warning"] = diagnose(post)
     out["laplace_std_natural"] = {n: float(math.sqrt(post["laplace_cov_u"][k, k]))
                                   for k, n in enumerate(post["names"])}
     return out
+
+
+#: diagnostics a posterior must pass to be read (Vehtari et al. 2021: R̂ < 1.01
+#: for a final result; 1.05 here for short runs)
+RHAT_MAX, ESS_MIN = 1.05, 100.0
+
+
+def diagnose(post):
+    """``(ok, message)``: no divergent transition, every R̂ below
+    :data:`RHAT_MAX` and every bulk ESS above :data:`ESS_MIN`."""
+    bad = []
+    if post["divergences"]:
+        bad.append(f"{post['divergences']} divergent transitions")
+    rh = np.asarray(post["rhat"], float)
+    if not np.all(rh < RHAT_MAX):
+        bad.append(f"R-hat up to {np.nanmax(np.where(np.isfinite(rh), rh, np.inf)):.3g} (>= {RHAT_MAX})")
+    ess = np.asarray(post["ess_bulk"], float)
+    if not np.all(ess > ESS_MIN):
+        bad.append(f"bulk ESS down to {np.nanmin(ess):.3g} (<= {ESS_MIN:g})")
+    if not bad:
+        return True, None
+    return False, "not a usable posterior: " + "; ".join(bad)
 
 
 def write_outputs(post, out, extra=None, truth=None):
@@ -352,14 +378,25 @@ def write_outputs(post, out, extra=None, truth=None):
     return s
 
 
+def check_options(n_samples, n_chains):
+    """One-line ``ValueError`` on NUTS options the diagnostics cannot use (before the fit)."""
+    if not n_samples >= 4:
+        raise ValueError(f"--nuts-samples = {n_samples}: expected at least 4 draws per chain (split R-hat)")
+    if not n_chains >= 2:
+        raise ValueError(f"--nuts-chains = {n_chains}: expected at least 2 chains (R-hat compares chains)")
+
+
 def run_from_fit_json(out, trace, *, dim=1, spacing_mm=0.05, damage_model="cochran-banner", width=None,
-                      softening=None, column=None, t_split=3.5, n_samples=200, n_chains=4, n_warmup=100, seed=0,
+                      softening=None, column=None, t_split=3.5, n_samples=200, n_chains=4, n_warmup=None, seed=0,
                       log=print):
     """The ``--posterior nuts`` step of ``calibration.fit_spall``: rebuild the
     fit's problem (the same model config and window as ``out/fit.json``),
     sample from its fitted values, write ``posterior.json`` and ``corner.png``
-    beside fit.json."""
-    fj = json.loads(open(os.path.join(out, "fit.json")).read())
+    beside fit.json (``n_warmup`` default: ``n_samples`` adaptation steps)."""
+    check_options(n_samples, n_chains)
+    n_warmup = n_samples if n_warmup is None else n_warmup
+    with open(os.path.join(out, "fit.json")) as f:
+        fj = json.load(f)
     cfg = fit_spall._model_config(dim, spacing_mm, damage_model, width, softening)
     tr, _, _ = fit_spall.prepare_trace(trace, cfg, column=column, t_split=t_split)
     window = tuple(fj["window_us"])

@@ -26,7 +26,7 @@ import numpy as np
 from jaxsph import api
 
 from . import fit_spall
-from .loss import default_window
+from .loss import cubic_hermite, default_window
 from .model import CalibrationError, SpallModel
 
 __all__ = ["NONLOCAL", "TRUTH", "START", "nonlocal_config", "Shot", "make_model", "make_fit", "twin_trace",
@@ -98,27 +98,31 @@ def twin_trace(*, spacing_mm=0.05, smooth=True, noise=0.01, seed=0, offset=0.3, 
                truth=None, **overrides):
     """A synthetic trace ``(t_meas µs, y GPa, header)`` of the nonlocal law at
     ``truth`` (default :data:`TRUTH`): the run's ``pmma_3`` (differentiable
-    mode if ``smooth``, else hard) resampled every ``dt_sample``, the clock
-    reading ``t_model − offset``, plus seeded Gaussian noise of ``noise`` GPa."""
+    mode if ``smooth``, else hard), recorded on the model's own output grid
+    (``run.output_dt`` unchanged, so the run has the fit model's Δt: Δt is
+    the output interval over a whole number of steps) and resampled every
+    ``dt_sample`` by the loss's interpolant; the clock reads
+    ``t_model − offset``; plus seeded Gaussian noise of ``noise`` GPa."""
     truth = {**TRUTH, **(truth or {})}
     cfg = nonlocal_config(1, spacing_mm, **overrides)
     sets = {"damage.spall_strength": f"{truth['spall_strength']} GPa", "damage.d_crit": f"{truth['d_crit']} cm",
-            "run.output_dt": f"{dt_sample} us", "run.t_end": f"{t_end} us"}
+            "run.t_end": f"{t_end} us"}
     if smooth:
         sets["damage.smooth"] = True
     for k, v in sets.items():
         cfg = api.set_config(cfg, k, v)
     res = api.simulate(cfg)
-    y = res.gauge_GPa("pmma_3")
+    t_run = np.arange(offset, float(res.time[-1]), dt_sample)
+    y = np.asarray(cubic_hermite(t_run, res.time, res.gauge_GPa("pmma_3")))
     rng = np.random.default_rng(seed)
-    t = res.time - offset
+    t = t_run - offset
     keep = t >= 0.0
     y = y + noise * rng.standard_normal(len(y))
     header = {"SYNTHETIC": "jaxsph-generated twin; NOT a measurement", "damage_model": "cochran-banner-nonlocal",
               "damage_mode": "differentiable" if smooth else "hard", **{f"damage_{k}": str(v) for k, v in NONLOCAL.items()},
               "spall_strength": f"{truth['spall_strength']} GPa", "d_crit": f"{truth['d_crit']} cm",
               "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{noise} GPa",
-              "seed": seed, "model_spacing": f"{spacing_mm} mm",
+              "seed": seed, "model_spacing": f"{spacing_mm} mm", "sampling": f"{dt_sample} us",
               **{k.replace("__", "_"): str(v) for k, v in overrides.items()}}
     return t[keep], y[keep], header
 

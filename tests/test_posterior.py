@@ -62,6 +62,7 @@ def test_nuts_matches_the_closed_form_linear_gaussian_posterior(vectorize, forwa
     assert np.all(np.abs(got_mean - mean) < 4 * std / np.sqrt(ess))
     assert np.all(np.abs(got_std - std) < 4 * std / np.sqrt(2 * ess))
     assert post["divergences"] == 0
+    assert posterior.diagnose(post) == (True, None)
 
 
 def test_forward_mode_gradient_equals_reverse_mode():
@@ -97,3 +98,13 @@ def test_nuts_on_the_real_model_writes_finite_outputs(tmp_path):
                                                                       "noise_sigma"}
     assert 0.2 <= on_disk["parameters"]["spall_strength"]["mean"] <= 5.0
     assert on_disk["parameters"]["noise_sigma"]["mean"] == pytest.approx(0.01, rel=0.5)
+
+
+def test_bad_nuts_options_are_refused_before_the_fit(tmp_path, capsys):
+    """``--posterior nuts`` with one chain: one ``error:`` line, exit 2, nothing written."""
+    from calibration import fit_spall
+
+    rc = fit_spall.main(["--trace", "calibration/data/panov_synthetic.csv", "--out", str(tmp_path / "o"),
+                         "--posterior", "nuts", "--nuts-chains", "1"])
+    assert rc == 2 and "--nuts-chains" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
