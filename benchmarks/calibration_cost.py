@@ -23,7 +23,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from calibration import shots  # noqa: E402
-from calibration.loss import default_window  # noqa: E402
 
 
 def timed(f, *a):
@@ -53,7 +52,8 @@ def main():
           f"(t_split {model.t_split} us); twin run {t_twin:.1f} s, pre-run {t_pre:.1f} s")
     z = problem.z0({**shots.TRUTH, "t_shift": 0.3})
     r = shots.residual_fn(problem)
-    out = {"spacing_mm": a.spacing, "steps_differentiable": model.n_outer * model.n_inner, "residuals": int(r(z).shape[0])}
+    out = {"spacing_mm": a.spacing, "steps_differentiable": model.n_outer * model.n_inner,
+           "residuals": int(r(z).shape[0])}
     th = {"spall_strength": jnp.asarray(1.2), "d_crit": jnp.asarray(0.007)}
     if "forward" in which:
         _, c, s = timed(jax.jit(model.trace), th)

@@ -133,7 +133,8 @@ def run_design(velocities=(200, 300, 400, 500), thicknesses=(2.0, 3.5, 5.0), joi
                  "corr_sigma_dcrit": float(_corr(Fj)[0, 1])}
     best = min(rows, key=lambda r: r["rel_stderr_spall_strength"])
     log(f"joint {joint} m/s at {th_joint} mm: Σ ±{100 * sej[0]:.3f} %  D_crit ±{100 * sej[1]:.3f} %; best single "
-        f"shot for Σ: {best['velocity_m_s']:g} m/s, {best['thickness_mm']:g} mm (±{100 * best['rel_stderr_spall_strength']:.3f} %)")
+        f"shot for Σ: {best['velocity_m_s']:g} m/s, {best['thickness_mm']:g} mm "
+        f"(±{100 * best['rel_stderr_spall_strength']:.3f} %)")
     return {"truth": dict(shots.TRUTH), "sigma_GPa": sigma, "spacing_mm": spacing_mm, "dt_sample_us": 0.002,
             "parameters": list(NAMES), "model": {"damage": "cochran-banner-nonlocal",
                                                  **{f"damage.{k}": str(v) for k, v in shots.NONLOCAL.items()}},
@@ -178,7 +179,8 @@ def plot(design, path):
 def table(design) -> str:
     lines = ["velocity m/s  flyer mm  Σ rel. stderr %  D_crit rel. stderr %  corr(Σ, D_crit)  samples"]
     for r in design["grid"]:
-        lines.append(f"{r['velocity_m_s']:12.0f}  {r['thickness_mm']:8.1f}  {100 * r['rel_stderr_spall_strength']:15.3f}"
+        lines.append(f"{r['velocity_m_s']:12.0f}  {r['thickness_mm']:8.1f}"
+                     f"  {100 * r['rel_stderr_spall_strength']:15.3f}"
                      f"  {100 * r['rel_stderr_d_crit']:20.3f}  {r['corr_sigma_dcrit']:+15.3f}  {r['samples']:7d}")
     j = design["joint"]
     lines.append(f"joint {'+'.join(f'{v:g}' for v in j['velocities_m_s'])} m/s, {j['thickness_mm']:g} mm: "

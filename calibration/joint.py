@@ -196,7 +196,8 @@ def fit_shots(shot_list, *, spacing_mm=0.05, dim=1, init=None, max_iter=20, tol=
     for k, (s, (rk, Jk)) in enumerate(zip(shot_list, blocks)):
         own = laplace(Jk, rk, ["spall_strength", "d_crit", "t_shift"])
         entry = {"label": s.label, "overrides": {kk: str(v) for kk, v in s.overrides.items()}, "residuals": len(rk),
-                 "window_us": list(problems[k].window), "t_shift": x[2 + k], "t_shift_stderr": float(lp["stderr"][2 + k]),
+                 "window_us": list(problems[k].window), "t_shift": x[2 + k],
+                 "t_shift_stderr": float(lp["stderr"][2 + k]),
                  "rms_GPa": float(np.sqrt(np.mean(rk**2))),
                  "alone_at_joint_optimum": {"spall_strength_stderr": float(own["stderr"][0]),
                                             "d_crit_stderr": float(own["stderr"][1]),

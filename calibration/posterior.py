@@ -224,7 +224,8 @@ def sample(residuals, params, theta0, *, n_samples=200, n_warmup=100, n_chains=4
         "n_chains": n_chains, "seed": seed, "max_doublings": max_doublings, "residuals": m,
         "start_u": u0, "laplace_cov_u": cov_u,
     }
-    log(f"sampling: {out['gradient_evaluations']} gradients in the draws, {out['divergences']} divergences, acceptance {out['acceptance']:.2f}")
+    log(f"sampling: {out['gradient_evaluations']} gradients in the draws, {out['divergences']} divergences, "
+        f"acceptance {out['acceptance']:.2f}")
     ok, why = diagnose(out)
     if not ok:
         log(f"WARNING: {why}")

@@ -119,7 +119,8 @@ def twin_trace(*, spacing_mm=0.05, smooth=True, noise=0.01, seed=0, offset=0.3, 
     keep = t >= 0.0
     y = y + noise * rng.standard_normal(len(y))
     header = {"SYNTHETIC": "jaxsph-generated twin; NOT a measurement", "damage_model": "cochran-banner-nonlocal",
-              "damage_mode": "differentiable" if smooth else "hard", **{f"damage_{k}": str(v) for k, v in NONLOCAL.items()},
+              "damage_mode": "differentiable" if smooth else "hard",
+              **{f"damage_{k}": str(v) for k, v in NONLOCAL.items()},
               "spall_strength": f"{truth['spall_strength']} GPa", "d_crit": f"{truth['d_crit']} cm",
               "time_offset": f"{offset} us (t_model = t_meas + offset)", "noise_sigma": f"{noise} GPa",
               "seed": seed, "model_spacing": f"{spacing_mm} mm", "sampling": f"{dt_sample} us",

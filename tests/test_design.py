@@ -63,3 +63,17 @@ def test_fisher_matches_central_differences_of_the_trace():
     assert rel < 0.01
     np.testing.assert_allclose(F[:2, :2], Ffd[:2, :2], rtol=0.10)
     assert F[2, 2] == pytest.approx(Ffd[2, 2], rel=1e-3)
+
+
+def test_table_and_plot_of_a_design(tmp_path):
+    """design.png and the printed table from a design dict (the command's outputs)."""
+    rows = [{"velocity_m_s": v, "thickness_mm": th, "rel_stderr_spall_strength": 0.01 * v / 300,
+             "rel_stderr_d_crit": 0.02, "corr_sigma_dcrit": -0.9, "samples": 1700}
+            for th in (2.0, 5.0) for v in (200.0, 400.0)]
+    d = {"grid": rows, "sigma_GPa": 0.01, "joint": {"velocities_m_s": [250.0, 400.0], "thickness_mm": 5.0,
+                                                    "rel_stderr_spall_strength": 0.005, "rel_stderr_d_crit": 0.01,
+                                                    "corr_sigma_dcrit": -0.95}}
+    design.plot(d, str(tmp_path / "design.png"))
+    assert (tmp_path / "design.png").stat().st_size > 0
+    text = design.table(d)
+    assert len(text.splitlines()) == 1 + len(rows) + 1 and "joint 250+400 m/s" in text
