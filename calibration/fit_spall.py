@@ -845,7 +845,8 @@ DEFAULT_REFERENCES = (0.025, 0.0125)
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
             spacing_mm=0.05, optimizer="lm", max_iter=30, landscape_n=0, column=None, width=None,
             t_split=3.5, damage_model=None, window_after=None, softening=None, settings=(),
-            references=DEFAULT_REFERENCES, max_outer=8, log=print):
+            references=DEFAULT_REFERENCES, max_outer=8, posterior=None, nuts_samples=200, nuts_chains=4,
+            log=print):
     """The whole command: check the trace, fit, uncertainty, landscape, plots,
     fit.json (enables JAX's float64).  Returns fit.json's dict, with
     ``converged`` and ``reason`` (see :func:`outcome`).
@@ -963,6 +964,14 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
     log("fitted: " + ", ".join(f"{k} = {th[k]:.5g} {pm(k)} {UNITS[k]}" for k in names)
         + f"; {res['iterations']} iterations, {problem.n_forward} forward / {problem.n_grad} gradient evaluations,"
         f" {out_json['wall_s']} s; wrote {out}/")
+    if posterior == "nuts":  # through the problem as fitted: with a reference, the corrected model
+        from .posterior import sample_fit, write_outputs
+
+        t_post = time.perf_counter()
+        post = sample_fit(problem, th, n_samples=nuts_samples, n_chains=nuts_chains, n_warmup=nuts_samples, log=log)
+        write_outputs(post, out, {"trace": tr.source, "start": th, "model": out_json["model"],
+                                  "window_us": list(problem.window), "wall_s": round(time.perf_counter() - t_post, 2)})
+        log(f"wrote {out}/posterior.json, corner.png")
     if oc["converged"]:
         log(f"converged: {oc['reason']}")
     else:
@@ -1007,6 +1016,10 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
     ap.add_argument("--window-after", type=float, default=None,
                     help="window end after the measured arrival, µs (default: calibration.loss.default_window)")
     ap.add_argument("--landscape", type=int, default=0, help="landscape grid size n (n × n; 0 = none; default: 0)")
+    ap.add_argument("--posterior", choices=("nuts",), default=None, help="after the fit, sample the posterior by "
+                    "NUTS through the (corrected) model (calibration.posterior): posterior.json, corner.png")
+    ap.add_argument("--nuts-samples", type=int, default=200, help="NUTS draws per chain (default 200)")
+    ap.add_argument("--nuts-chains", type=int, default=4, help="NUTS chains (default 4)")
     ap.add_argument("--out", required=True, help="output directory: fit.json, fit.png, landscape.png (required)")
     ap.add_argument("--force", action="store_true", help="overwrite an earlier fit in --out (fit.json, fit.png, "
                     "landscape.png; default: refuse)")
@@ -1021,6 +1034,8 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
         settings = parse_settings(a.set)
         references = parse_references(a.reference)
         check_options(params, a.window_after, a.max_iter, a.landscape)
+        if a.posterior:
+            __import__("calibration.posterior").posterior.check_options(a.nuts_samples, a.nuts_chains)
         with owned(a.out, [prog] + list(argv or sys.argv[1:])):  # one fit (or run) at a time in --out
             check_out(a.out, a.force)
             require_float64("calibration.fit_spall")
@@ -1034,7 +1049,8 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
             run_fit(a.trace, a.out, dim=a.dim, params=params,
                     init=init, spacing_mm=a.spacing, optimizer=a.optimizer, max_iter=a.max_iter,
                     landscape_n=a.landscape, column=a.column, damage_model=a.damage, width=a.width,
-                    window_after=a.window_after, softening=a.softening, settings=settings, references=references)
+                    window_after=a.window_after, softening=a.softening, settings=settings, references=references,
+                    posterior=a.posterior, nuts_samples=a.nuts_samples, nuts_chains=a.nuts_chains)
     except (TraceError, CalibrationError, ValueError, OSError, PrecisionError, ConfigError) as e:
         _drop_if_created(a.out, out_existed)
         print(f"error: {e}", file=sys.stderr)
