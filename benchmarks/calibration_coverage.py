@@ -66,7 +66,7 @@ def twin(truth, spacing, t_end=8.0, dt_sample=0.002):
 
 def one_fit(problem, refs, init, refresh, first, log):
     if first or refresh:
-        res = fs.fit_corrected(problem, init, refs, max_outer=4 if first else refresh, log=log)
+        res = fs.fit_corrected(problem, init, refs, max_outer=8 if first else refresh, log=log)
     else:  # the first seed's correction, frozen: one LM from the start
         res = fs._fit_lm(problem, problem.z0(init), 30, 0.0, lambda *a: None, time.perf_counter(), lm_tol=1e-5)
     unc = fs.uncertainty(problem, res["theta"])
@@ -79,7 +79,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--noise", type=float, default=0.01, help="GPa")
     ap.add_argument("--twin-spacing", type=float, default=0.025)
-    ap.add_argument("--fit-spacing", type=float, default=0.05)
+    ap.add_argument("--fit-spacing", type=float, default=0.1)
     ap.add_argument("--reference", default="0.025,0.0125")
     ap.add_argument("--refresh", type=int, default=0, help="outer iterations per reference for seeds after the first")
     ap.add_argument("--out", required=True)

@@ -837,13 +837,16 @@ def _json_safe(x):
     return x
 
 
-#: the reference spacings (mm) of the default fit: the defect correction is
-#: taken from the hard model at 0.025 mm, then at 0.0125 mm (docs/calibration.md)
+#: the reference spacings (mm) of the default fit: the hard model at 0.025 mm, then at 0.0125 mm, fitted
+#: from the differentiable model's plain fit at 0.1 mm (docs/calibration.md: the 0.05 mm model fits the
+#: 0.025 mm twin only to three times its noise, and its fitted Σ lies tens of per cent away)
 DEFAULT_REFERENCES = (0.025, 0.0125)
+#: the differentiable model's spacing (mm) of the default fit
+DEFAULT_SPACING = 0.1
 
 
 def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_shift"), init=None,
-            spacing_mm=0.05, optimizer="lm", max_iter=30, landscape_n=0, column=None, width=None,
+            spacing_mm=DEFAULT_SPACING, optimizer="lm", max_iter=30, landscape_n=0, column=None, width=None,
             t_split=3.5, damage_model=None, window_after=None, softening=None, settings=(),
             references=DEFAULT_REFERENCES, max_outer=8, posterior=None, nuts_samples=200, nuts_chains=4,
             log=print):
@@ -890,7 +893,8 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         f"{problem.window[0]:.3f}-{problem.window[1]:.3f} us); model {dim}-D, spacing {spacing_mm} mm")
     refs = [HardReference(cfg, r, t_end + 0.05, t_split=t_split) for r in references]
     if refs:
-        log(f"defect correction to the hard model at {', '.join(f'{r:g}' for r in references)} mm")
+        log(f"fitting the hard model at {', '.join(f'{r:g}' for r in references)} mm, from a plain fit of the "
+            f"differentiable model at {spacing_mm:g} mm")
         res = fit_corrected(problem, init, refs, max_outer=min(max_outer, max_iter), inner_iter=max_iter, log=log)
     else:
         res = fit(problem, init, optimizer=optimizer, max_iter=max_iter, log=log)
@@ -924,7 +928,7 @@ def run_fit(trace_path, out, *, dim=1, params=("spall_strength", "d_crit", "t_sh
         "converged": oc["converged"], "reason": oc["reason"], "at_bounds": oc["at_bounds"],
         "trace": tr.source, "trace_header": tr.meta,
         "model": {"dim": dim, "spacing_mm": spacing_mm, "t_split_us": model.t_split, "dt_us": model.dt,
-                  "damage_model": cfg["damage"]["model"], "smooth_width": float(model.sim.params.damage.width),
+                  "damage_model": api.resolve_config(cfg)["damage.model"], "smooth_width": float(model.sim.params.damage.width),
                   "settings": {k: v for k, v in settings},
                   "references_mm": list(references),
                   "meaning": (f"the hard model at {references[-1]:g} mm (defect-corrected fit)" if references
@@ -997,7 +1001,8 @@ def main(argv=None, prog="python -m calibration.fit_spall"):
                     help="parameters to fit, comma list (default: spall_strength,d_crit,t_shift)")
     ap.add_argument("--init", default="", help="e.g. spall_strength=0.8,d_crit=0.012,t_shift=0 (default: Σ 0.8 GPa, "
                     "D_crit 0.012 cm, the shift from the arrival)")
-    ap.add_argument("--spacing", type=float, default=0.05, help="model particle spacing in mm (default: 0.05)")
+    ap.add_argument("--spacing", type=float, default=DEFAULT_SPACING,
+                    help="spacing (mm) of the differentiable model (default: %(default)s)")
     ap.add_argument("--reference", default=",".join(f"{r:g}" for r in DEFAULT_REFERENCES),
                     help="spacings (mm, coarse to fine) of the hard model the fit is defect-corrected to, or 'none' "
                     "for a plain fit of the model at --spacing (default: %(default)s)")

@@ -39,7 +39,7 @@ def generate(spall_strength=1.2, d_crit=0.007, offset=0.3, noise=0.01, seed=2010
     cfg = _model_config(1, spacing, model)
     if velocity is not None:
         cfg = api.set_config(cfg, "flyer.velocity", f"{velocity} m/s")
-    model = cfg["damage"]["model"]
+    model = api.resolve_config(cfg)["damage.model"]
     for k, v in (("damage.spall_strength", f"{spall_strength} GPa"),
                  ("damage.d_crit", f"{d_crit} cm"), ("sph.spacing", f"{spacing} mm"),
                  ("run.output_dt", f"{dt_sample} us"), ("run.t_end", f"{t_end} us")):
