@@ -310,18 +310,7 @@ def _fit_lm(problem, z, max_iter, tol, log, t0, lm_tol=1e-6):
     L = cost / scale2
     th = {k: float(v) for k, v in problem.theta(z).items()}
     out = _result(th, L, hist, time.perf_counter() - t0, z, converged, reason)
-    out["z_stderr"] = _z_stderr(np.asarray(J), np.asarray(r))  # Gauss–Newton, at the final z
     return out
-
-
-def _z_stderr(J, r):
-    """Gauss–Newton standard errors of the unconstrained parameters (NaN where undetermined)."""
-    m, p = J.shape
-    try:
-        cov = float(r @ r) / max(m - p, 1) * np.linalg.inv(J.T @ J)
-        return np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    except np.linalg.LinAlgError:
-        return np.full(p, np.nan)
 
 
 def _zero_correction(problem):
@@ -524,7 +513,7 @@ def settling(levels, names):
     return {n: float(last[-1]["last_step"][n]) for n in names}
 
 
-def uncertainty(problem: Fit, th: dict, reference=None, rel_step: float = 0.02):
+def uncertainty(problem: Fit, th: dict):
     """Laplace (Gauss–Newton) standard errors and correlation at ``th``:
     the Jacobian of the residuals by forward mode (one tangent per
     parameter — cheaper than reverse mode for 3 parameters).
@@ -533,10 +522,7 @@ def uncertainty(problem: Fit, th: dict, reference=None, rel_step: float = 0.02):
     value and derivatives at the last correction's point, so these are the
     reference's error bars (the fit model's own sensitivities differ —
     measured 0.0045 against 0.0032 GPa RMS per 5 % of Σ at 0.05 and
-    0.0125 mm — and would make them too narrow).  With a ``reference``
-    (:class:`calibration.reference.HardReference`) the columns of Σ and
-    D_crit are instead forward differences of it at ``th`` (relative step
-    ``rel_step``, one hard run each) and the residuals its own."""
+    0.0125 mm — and would make them too narrow)."""
     names = problem.names
     base = dict(problem.fixed)
     corr = problem.correction
@@ -550,22 +536,6 @@ def uncertainty(problem: Fit, th: dict, reference=None, rel_step: float = 0.02):
     x = jnp.asarray([th[n] for n in names])
     r = r_of(x)
     J = np.array(jax.jacfwd(r_of)(x))
-    if reference is not None:
-        full = {**base, **th}
-        t_grid = np.asarray(problem.model.time)
-        y_ref = reference.trace(full, t_grid)
-        shift = float(full.get("t_shift", 0.0))
-        r_ref = np.asarray(trace_residuals(problem.t_model, jnp.asarray(y_ref), problem.t_meas, problem.y_meas,
-                                           shift, window=problem.window))
-        for k, n in enumerate(names):
-            if n == "t_shift":
-                continue
-            h = rel_step * float(full[n])
-            y_h = reference.trace({**full, n: float(full[n]) + h}, t_grid)
-            r_h = np.asarray(trace_residuals(problem.t_model, jnp.asarray(y_h), problem.t_meas, problem.y_meas,
-                                             shift, window=problem.window))
-            J[:, k] = (r_h - r_ref) / h
-        r = r_ref
     return laplace(J, np.asarray(r), names)
 
 
