@@ -166,8 +166,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     clipped to [0.5, 1.5]; the same on both copies of a bond).  ``dt``:
     override the CFL time step (µs).  ``output_dt``: if given, the CFL step is
     shortened (never lengthened) so that it divides it exactly.  A float64
-    ``dtype`` enables JAX's float64 (:func:`jaxsph.precision.require_float64`).
-    """
+    ``dtype`` enables JAX's float64 (:func:`jaxsph.precision.require_float64`)."""
     if jnp.dtype(dtype) == jnp.float64:  # never build a float64 simulation silently in float32
         require_float64("builder.assemble(dtype=float64)")
     contact = Contact(stiffness=1.0, q1=1.5, q2=0.06) if contact is None else contact
@@ -205,16 +204,42 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     mass = rho_b[body] * V0[:n]
     K_c, rho_c, c_c, dt = _moduli_and_time_step(bodies, materials, body, ghosts, spacing, numerics.cfl, dt, output_dt)
 
-    # host-side conversion, then one transfer (jnp.asarray(a, dtype) compiles a convert per shape)
-    f = lambda a: _device(a, dtype)  # noqa: E731
-    i32 = lambda a: _device(a, np.int32)  # noqa: E731
     bond = _bonds.bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
                                  strength_scatter, scatter_seed, jnp.dtype(dtype))
+    geom = _geometry(table, bond, ghosts, dim, dtype, X=X, mass=mass, spacing=se, V0=V0, K_c=K_c, rho_c=rho_c,
+                     c_c=c_c, body=body, velocity_bcs=velocity_bcs, walls=walls, gauges=gauges)
+    K, n_bonds = table.K, int(table.mask.sum())
+    del table, bond  # the numpy copies (set-up memory: the geometry holds them now)
+    # reference correction (used as is while no bond can break)
+    geom = dataclasses.replace(geom, **_reference_correction(geom, numerics.correction, dtype))
+    f = lambda a: _device(a, dtype)  # noqa: E731
+    params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
+                    contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
+    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage.history_names)
+    clist = clist_job.result()
+    cap = int(clist.idx.shape[1])
+    static = dataclasses.replace(static, contact_capacity=cap)
+    carry = Carry(state=state, clist=clist, errors=Errors.none(dtype), step=_device(0, np.int32))
+    e0 = float(0.5 * np.sum(mass[:, None] * v0**2) + np.sum(V0[:n] * np.asarray(state.E)))
+    meta = _meta(bodies, slices, ghosts, numerics, dim, dtype, tuple(symmetry_planes), n_particles=n,
+                 n_bonds=n_bonds, bond_slots=K, dt_us=float(dt), contact_capacity=cap, initial_energy=e0)
+    return Simulation(carry=carry, params=params, geom=geom, static=static, gauges=list(gauges),
+                      bodies=list(bodies), meta=meta, initial_energy=e0)
+
+
+def _geometry(table, bond, ghosts, dim, dtype, *, X, mass, spacing, V0, K_c, rho_c, c_c, body, velocity_bcs, walls,
+              gauges):
+    """The :class:`Geometry` on the device: host-side conversion, then one
+    transfer per array (``jnp.asarray(a, dtype)`` would compile a convert per
+    shape)."""
+    n = len(X)
+    f = lambda a: _device(a, dtype)  # noqa: E731
+    i32 = lambda a: _device(a, np.int32)  # noqa: E731
     bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
     gidx, gw = _gauge_arrays(gauges)
     sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
-    geom = Geometry(
-        X=f(X), mass=f(mass), spacing=f(se), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
+    return Geometry(
+        X=f(X), mass=f(mass), spacing=f(spacing), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
         nbr=i32(table.nbr), mask=jax.device_put(table.mask), partner_row=i32(table.partner_row),
@@ -224,29 +249,20 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
         bc_mask=jax.device_put(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
-    K, n_bonds = table.K, int(table.mask.sum())
-    del table, bond  # the numpy copies (set-up memory: the geometry holds them now)
-    # reference correction (used as is while no bond can break)
-    geom = dataclasses.replace(geom, **_reference_correction(geom, numerics.correction, dtype))
-    params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
-                    contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
-    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage.history_names)
-    clist = clist_job.result()
-    cap = int(clist.idx.shape[1])
-    static = dataclasses.replace(static, contact_capacity=cap)
-    carry = Carry(state=state, clist=clist, errors=Errors.none(dtype), step=_device(0, np.int32))
-    meta = {
-        "n_particles": n, "n_ghosts": int(ghosts.n), "n_bonds": n_bonds,
-        "bond_slots": K, "dt_us": float(dt), "dim": dim, "kernel": numerics.kernel,
-        "h_factor": numerics.h_factor, "symmetry_planes": tuple(symmetry_planes),
+
+
+def _meta(bodies, slices, ghosts, numerics, dim, dtype, planes, **counts):
+    """The run's description for the log and the outputs (provenance only:
+    nothing reads it to decide what to compute).  ``initial_energy`` is
+    kinetic + internal (Σ V0 E: nonzero for bodies that start with E0, e.g.
+    JWL products); the typed field is ``Simulation.initial_energy``."""
+    return {
+        "n_particles": counts.pop("n_particles"), "n_ghosts": int(ghosts.n), "n_bonds": counts.pop("n_bonds"),
+        "bond_slots": counts.pop("bond_slots"), "dt_us": counts.pop("dt_us"), "dim": dim,
+        "kernel": numerics.kernel, "h_factor": numerics.h_factor, "symmetry_planes": planes,
         "bodies": [{"name": b.name, "n": len(b.X), "slice": s_[:2]} for b, s_ in zip(bodies, slices)],
-        "contact_capacity": cap, "dtype": jnp.dtype(dtype).name,
+        "contact_capacity": counts.pop("contact_capacity"), "dtype": jnp.dtype(dtype).name, **counts,
     }
-    # kinetic + internal (Σ V0 E: nonzero for bodies that start with E0, e.g. JWL products)
-    e0 = float(0.5 * np.sum(mass[:, None] * v0**2) + np.sum(V0[:n] * np.asarray(state.E)))
-    meta["initial_energy"] = e0  # (provenance: the typed field is sim.initial_energy)
-    return Simulation(carry=carry, params=params, geom=geom, static=static, gauges=list(gauges),
-                      bodies=list(bodies), meta=meta, initial_energy=e0)
 
 
 def _thin_body(bodies, dim, planes):

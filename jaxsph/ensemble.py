@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .sph.neighbours import ENSEMBLE_AXIS
-from .time.loop import chunk_plan, grown, run_chunks
+from .time.loop import chunk_capacity, chunk_plan, grown, run_chunks
 from .time.scan import advance
 from .time.step import initial_contact_list
 
@@ -132,9 +132,11 @@ class EnsembleSolver:
     params: object
     max_reallocs = 20
     overflow_message = "ensemble: the contact list keeps overflowing"
+    record_axis = 1  # [member, block, ...]
 
-    def advance(self, carry, n_outer, n_inner):
-        return _advance_batch(carry, self.params, self.geom, self.static, n_outer, n_inner)
+    def advance(self, carry, n_outer, n_inner, capacity):
+        return _advance_batch(carry, self.params, self.geom, self.static, capacity, n_inner,
+                              jnp.asarray(n_outer, jnp.int32))
 
     def overflowed(self, carry) -> bool:
         return bool(np.asarray(carry.clist.overflow).any())
@@ -152,8 +154,9 @@ class EnsembleSolver:
 
 
 @eqx.filter_jit
-def _advance_batch(carry, params, geom, static, n_outer: int, n_inner: int):
-    return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner), axis_name=ENSEMBLE_AXIS)(carry, params)
+def _advance_batch(carry, params, geom, static, n_outer: int, n_inner: int, n_active=None):
+    return jax.vmap(lambda c, p: advance(c, p, geom, static, n_outer, n_inner, n_active=n_active),
+                    axis_name=ENSEMBLE_AXIS)(carry, params)
 
 
 def ensemble(sim, t_end: float, output_dt: float | None = None, values: dict | None = None, *,
@@ -166,7 +169,8 @@ def ensemble(sim, t_end: float, output_dt: float | None = None, values: dict | N
     params, carry, B = member_inputs(sim, values)
     n_inner, n_out, per_chunk = chunk_plan(sim.dt, t_end, output_dt, chunk_steps)
     t0 = _time.perf_counter()
-    lp = run_chunks(EnsembleSolver(sim.geom, sim.static, params), carry, n_out, n_inner, per_chunk)
+    lp = run_chunks(EnsembleSolver(sim.geom, sim.static, params), carry, n_out, n_inner, per_chunk,
+                    capacity=chunk_capacity(n_inner, chunk_steps))
     recs, carry, jit_s = lp.recs, lp.carry, lp.jit_s
     t_rec = np.concatenate([r[0][0] for r in recs])
     g = np.concatenate([r[1] for r in recs], axis=1)

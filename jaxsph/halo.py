@@ -192,22 +192,24 @@ def _carry_specs(carry, npad):
 
 @eqx.filter_jit
 def _advance(carry, params, gstack, static, n_outer: int, n_inner: int, mesh, npad: int, gauges_only: bool = False,
-             checkpoint: bool = False):
+             checkpoint: bool = False, n_active=None):
     c_arr, c_st = eqx.partition(carry, eqx.is_array)
     p_arr, p_st = eqx.partition(params, eqx.is_array)
     g_arr, g_st = eqx.partition(gstack, eqx.is_array)
 
-    def body(c_arr, p_arr, g_arr):
+    def body(c_arr, p_arr, g_arr, *active):  # active: (n_active,) or ()
         geom = jax.tree_util.tree_map(lambda a: a[0], eqx.combine(g_arr, g_st))
         c, rec = blocks(eqx.combine(c_arr, c_st), eqx.combine(p_arr, p_st), geom, static, n_outer, n_inner,
-                        gauges_only=gauges_only, checkpoint=checkpoint)
+                        gauges_only=gauges_only, checkpoint=checkpoint, n_active=active[0] if active else None)
         return eqx.partition(c, eqx.is_array)[0], rec
 
     cspec = _carry_specs(c_arr, npad)
     pspec = jax.tree_util.tree_map(lambda a: P(), p_arr)
     gspec = jax.tree_util.tree_map(lambda a: P(AXIS), g_arr)
-    fn = jax.shard_map(body, mesh=mesh, in_specs=(cspec, pspec, gspec), out_specs=(cspec, P()), check_vma=False)
-    c_out, rec = fn(c_arr, p_arr, g_arr)
+    active = () if n_active is None else (n_active,)
+    fn = jax.shard_map(body, mesh=mesh, in_specs=(cspec, pspec, gspec) + (P(),) * len(active),
+                       out_specs=(cspec, P()), check_vma=False)
+    c_out, rec = fn(c_arr, p_arr, g_arr, *active)
     return eqx.combine(c_out, c_st), rec
 
 
@@ -222,9 +224,9 @@ def placed(carry, mesh, npad: int):
 
 
 def advance(carry, params, static, n_outer: int, n_inner: int, *, plan: HaloPlan, mesh, npad: int,
-            gauges_only: bool = False, checkpoint: bool = False):
+            gauges_only: bool = False, checkpoint: bool = False, n_active=None):
     """:func:`jaxsph.time.scan.advance` with every shard stepping its own
     rows (:func:`jaxsph.time.step.step` on its local geometry, halos
     exchanged); ``static`` the sharded simulation's (made local here)."""
     return _advance(placed(carry, mesh, npad), params, plan.geom, local_static(static, plan), n_outer, n_inner, mesh,
-                    npad, gauges_only=gauges_only, checkpoint=checkpoint)
+                    npad, gauges_only=gauges_only, checkpoint=checkpoint, n_active=n_active)

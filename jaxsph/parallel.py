@@ -66,8 +66,7 @@ from .config import ConfigError
 from .damage import BondDamage
 from .damage.averaging import CochranBannerNonlocal, NonlocalTraction
 from .output.gauges import gauge_values
-from .state import EXT_FIELDS as _EXT_FIELDS
-from .state import ROW_FIELDS as _ROW_FIELDS
+from .state import EXT_FIELDS, INDEX_FIELDS, ROW_PADDING, STATE_PADDING
 from .time import driver
 from .time.loop import block_scan
 from .time.scan import energies, momentum
@@ -211,98 +210,17 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     k = mesh.devices.size
     n, G = sim.static.n, sim.static.n_ghost
     perm = partition_order(sim) if order is None else np.asarray(order, int)
-    if sorted(perm.tolist()) != list(range(n)):
-        raise ValueError("order is not a permutation of the particles")
-    for a, b, _ in sim.static.body_slices:
-        if perm[a:b].min(initial=a) < a or perm[a:b].max(initial=a) >= b:
-            raise ValueError("order must keep every body's particles in its own slice")
+    _check_order(perm, sim.static)
     m = k if pad_multiple is None else int(pad_multiple)
     if m % k:
         raise ValueError(f"pad_multiple = {m} is not a multiple of the device count {k}")
-    n_pad = (-n) % m
-    npad = n + n_pad
-    inv = np.empty(n, int)
-    inv[perm] = np.arange(n)
-    # extended index map: real i -> inv[i]; ghost n + g -> npad + g
-    ext_map = np.concatenate([inv, npad + np.arange(G)])
-    g = sim.geom
-    K = g.nbr.shape[1]
-    r_search = float(contact_search_radius(g, sim.static)[0])
-    last = perm[-1] if n else 0  # template row for the padding (a particle of the last body)
-
-    def rows(a, pad):
-        a = np.asarray(a)[perm]
-        return np.concatenate([a, pad.astype(a.dtype)]) if n_pad else a
-
-    def tile_last(a):
-        a = np.asarray(a)
-        return np.repeat(a[last:last + 1], n_pad, axis=0)
-
-    pad_idx = n + np.arange(n_pad)
-    pad_X = _pad_positions(np.asarray(g.X), float(np.max(np.asarray(g.spacing))), n_pad,
-                           (np.asarray(g.wall_point), np.asarray(g.wall_normal)), r_search) if n_pad else None
-    new = {}
-    for name in _ROW_FIELDS:
-        a = getattr(g, name)
-        if a is None:
-            continue
-        a = np.asarray(a)
-        if name == "X":
-            pad = pad_X if n_pad else a[:0]
-        elif name == "nbr":
-            a = ext_map[a]
-            pad = np.repeat(pad_idx[:, None], K, axis=1)
-        elif name == "partner_row":
-            a = inv[a]
-            pad = np.repeat(pad_idx[:, None], K, axis=1)
-        elif name == "partner_slot":
-            pad = np.tile(np.arange(K)[None], (n_pad, 1))
-        elif name == "mask":
-            pad = np.zeros((n_pad, K), bool)
-        elif name == "bc_mask":
-            pad = np.ones((n_pad,) + a.shape[1:], bool)
-        elif name in ("bc_value", "dX", "grad0", "w0", "area0", "gt0", "damage_region"):
-            pad = np.zeros((n_pad,) + a.shape[1:], a.dtype)
-        elif name == "L0":
-            pad = np.broadcast_to(np.eye(a.shape[-1], dtype=a.dtype), (n_pad,) + a.shape[1:])
-        else:  # mass, nbr_sign, area_norm, strength_scale: the template's values (1s, a mass > 0)
-            pad = tile_last(a) if name == "mass" else np.ones((n_pad,) + a.shape[1:], a.dtype)
-        new[name] = rows(a, pad)
-    for name in _EXT_FIELDS:
-        a = np.asarray(getattr(g, name))
-        real = rows(a[:n], tile_last(a[:n]))
-        new[name] = np.concatenate([real, a[n:]])
-    new["ghost_src"] = inv[np.asarray(g.ghost_src)]
-    new["gauge_idx"] = inv[np.asarray(g.gauge_idx)]
-    geom = eqx.tree_at(lambda t: [getattr(t, f) for f in new], g, [jnp.asarray(v, getattr(g, f).dtype) for f, v in
-                                                                    new.items()])
-    static = dataclasses.replace(sim.static, n=npad, body_slices=tuple(
-        (a, (b + n_pad) if b == n else b, mi) for a, b, mi in sim.static.body_slices))
-
-    st = sim.carry.state
-    d = st.u.shape[-1]
-
-    def srow(a, kind):
-        a = np.asarray(a)
-        if kind == "zero":
-            pad = np.zeros((n_pad,) + a.shape[1:], a.dtype)
-        elif kind == "inf":
-            pad = np.full((n_pad,) + a.shape[1:], np.inf, a.dtype)
-        elif kind == "eye":
-            pad = np.broadcast_to(np.eye(d, dtype=a.dtype), (n_pad, d, d))
-        else:
-            pad = tile_last(a)
-        return jnp.asarray(rows(a, pad))
-
-    kinds = dict(u="zero", v="zero", s="zero", p="zero", q="zero", E="zero", eps_p="zero", F="eye", d="zero",
-                 D="zero", flag="zero", S="zero", t_break="inf", l_touch="inf")
-    state = eqx.tree_at(lambda s: [getattr(s, f) for f in kinds], st, [srow(getattr(st, f), kd) for f, kd in
-                                                                      kinds.items()])
-    state = eqx.tree_at(lambda s: s.history, state, {h: srow(v, "last") for h, v in st.history.items()})
+    pad = _Padding.of(sim, perm, (-n) % m)
+    geom, static = pad.geometry(sim.geom, sim.static)
+    state = pad.state(sim.carry.state)
     clist = initial_contact_list(state, geom, static, capacity=sim.carry.clist.idx.shape[1])
     clist = eqx.tree_at(lambda c: c.n_builds, clist, sim.carry.clist.n_builds)
     carry = type(sim.carry)(state=state, clist=clist, errors=sim.carry.errors, step=sim.carry.step)
-    part = Partition(perm=perm, n=n, n_pad=n_pad, n_ghost=G, n_devices=k, contact=contact, halos=halos)
+    part = Partition(perm=perm, n=n, n_pad=pad.n_pad, n_ghost=G, n_devices=k, contact=contact, halos=halos)
     plan = None
     if halos == "explicit":
         plan = halo.build(geom, static, part)
@@ -310,6 +228,95 @@ def shard(sim, devices=None, *, contact: str = "rows", order=None, pad_multiple:
     out = dataclasses.replace(sim, carry=carry, geom=geom, static=static, meta=dict(sim.meta),
                               sharding=Sharding(partition=part, mesh=mesh, halo=plan))
     return place(out)
+
+
+def _check_order(perm, static):
+    if sorted(perm.tolist()) != list(range(static.n)):
+        raise ValueError("order is not a permutation of the particles")
+    for a, b, _ in static.body_slices:
+        if perm[a:b].min(initial=a) < a or perm[a:b].max(initial=a) >= b:
+            raise ValueError("order must keep every body's particles in its own slice")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Padding:
+    """Reorders particle rows by ``perm`` and appends ``n_pad`` padding rows,
+    filled by the per-field rules of :mod:`jaxsph.state` (``ROW_PADDING``,
+    ``INDEX_FIELDS``, ``STATE_PADDING``)."""
+
+    perm: np.ndarray
+    inv: np.ndarray  # old real index -> new
+    n_pad: int
+    last: int  # template row for the padding (a particle of the last body)
+    pad_X: np.ndarray | None
+
+    @classmethod
+    def of(cls, sim, perm, n_pad):
+        n, g = sim.static.n, sim.geom
+        inv = np.empty(n, int)
+        inv[perm] = np.arange(n)
+        pad_X = None
+        if n_pad:
+            r_search = float(contact_search_radius(g, sim.static)[0])
+            pad_X = _pad_positions(np.asarray(g.X), float(np.max(np.asarray(g.spacing))), n_pad,
+                                   (np.asarray(g.wall_point), np.asarray(g.wall_normal)), r_search)
+        return cls(perm=perm, inv=inv, n_pad=n_pad, last=int(perm[-1]) if n else 0, pad_X=pad_X)
+
+    def fill(self, a, rule):
+        """The padding block of the rows of ``a`` ([n_pad, ...])."""
+        n, shape = len(self.inv), (self.n_pad,) + a.shape[1:]
+        if rule in ("zero", "one", "false", "true", "inf"):
+            value = {"zero": 0, "one": 1, "false": False, "true": True, "inf": np.inf}[rule]
+            return np.full(shape, value, a.dtype)
+        if rule == "eye":
+            return np.broadcast_to(np.eye(a.shape[-1], dtype=a.dtype), shape)
+        if rule == "template":
+            return np.repeat(a[self.last:self.last + 1], self.n_pad, axis=0)
+        if rule == "position":
+            return self.pad_X.astype(a.dtype)
+        if rule == "self":
+            return np.broadcast_to((n + np.arange(self.n_pad))[:, None], shape).astype(a.dtype)
+        if rule == "slot":
+            return np.broadcast_to(np.arange(a.shape[1])[None], shape).astype(a.dtype)
+        raise ValueError(f"unknown padding rule {rule!r}")
+
+    def rows(self, a, rule):
+        a = np.asarray(a)[self.perm]
+        return np.concatenate([a, self.fill(a, rule)]) if self.n_pad else a
+
+    def index(self, a, space):
+        """Particle indices renumbered: real i -> inv[i]; ghost n + g -> n + n_pad + g."""
+        n = len(self.inv)
+        a = np.asarray(a)
+        if space == "real":
+            return self.inv[a]
+        return np.where(a < n, self.inv[np.minimum(a, n - 1)], a + self.n_pad)
+
+    def geometry(self, g, static):
+        n = len(self.inv)
+        new = {}
+        for name, rule in ROW_PADDING.items():
+            a = getattr(g, name)
+            if a is not None:
+                a = self.index(a, INDEX_FIELDS[name]) if name in INDEX_FIELDS else np.asarray(a)
+                new[name] = self.rows(a, rule)
+        for name in EXT_FIELDS:
+            a = np.asarray(getattr(g, name))
+            new[name] = np.concatenate([self.rows(a[:n], "template"), a[n:]])
+        for name in ("ghost_src", "gauge_idx"):
+            new[name] = self.index(getattr(g, name), INDEX_FIELDS[name])
+        geom = eqx.tree_at(lambda t: [getattr(t, f) for f in new], g,
+                           [jnp.asarray(v, getattr(g, f).dtype) for f, v in new.items()])
+        static = dataclasses.replace(static, n=n + self.n_pad, body_slices=tuple(
+            (a, (b + self.n_pad) if b == n else b, mi) for a, b, mi in static.body_slices))
+        return geom, static
+
+    def state(self, st):
+        fields = list(STATE_PADDING)
+        state = eqx.tree_at(lambda s: [getattr(s, f) for f in fields], st,
+                            [jnp.asarray(self.rows(getattr(st, f), STATE_PADDING[f])) for f in fields])
+        return eqx.tree_at(lambda s: s.history, state,
+                           {h: jnp.asarray(self.rows(v, "template")) for h, v in st.history.items()})
 
 
 def _specs(tree, npad, mesh):
@@ -366,7 +373,7 @@ def _constrain(carry, npad, mesh, contact):
 
 @eqx.filter_jit
 def _advance(carry, params, geom, static, n_outer: int, n_inner: int, mesh, npad: int, contact: str,
-             gauges_only: bool = False, checkpoint: bool = False):
+             gauges_only: bool = False, checkpoint: bool = False, n_active=None):
     def one_step(c):
         c, out = step(_constrain(c, npad, mesh, contact), params, geom, static)
         return _constrain(c, npad, mesh, contact), out
@@ -379,16 +386,16 @@ def _advance(carry, params, geom, static, n_outer: int, n_inner: int, mesh, npad
         return c.state.t, g, energies(c.state, kes[-1], pes[-1], geom), momentum(c.state, geom)
 
     return block_scan(one_step, record, _constrain(carry, npad, mesh, contact), n_outer, n_inner,
-                      checkpoint=checkpoint)
+                      checkpoint=checkpoint, n_active=n_active)
 
 
 def advance(carry, params, geom, static, n_outer: int, n_inner: int, *, partition: Partition, mesh: Mesh,
-            gauges_only: bool = False, checkpoint: bool = False):
+            gauges_only: bool = False, checkpoint: bool = False, n_active=None):
     """:func:`jaxsph.time.scan.advance` for a sharded simulation: the same
     blocks of :func:`~jaxsph.time.step.step`, with the carry's particle rows
     kept on their shards at every step."""
     return _advance(carry, params, geom, static, n_outer, n_inner, mesh, partition.n + partition.n_pad,
-                    partition.contact, gauges_only=gauges_only, checkpoint=checkpoint)
+                    partition.contact, gauges_only=gauges_only, checkpoint=checkpoint, n_active=n_active)
 
 
 def advance_for(sim):

@@ -31,7 +31,8 @@ from .solvers.tlsph import Hourglass
 from .sph.linalg import det
 from .time.checks import Errors
 
-__all__ = ["Params", "Geometry", "Static", "State", "Ledger", "Carry", "ROW_FIELDS", "EXT_FIELDS"]
+__all__ = ["Params", "Geometry", "Static", "State", "Ledger", "Carry", "ROW_FIELDS", "ROW_PADDING", "INDEX_FIELDS",
+           "EXT_FIELDS", "STATE_PADDING"]
 
 
 class Params(eqx.Module):
@@ -101,11 +102,25 @@ class Geometry(eqx.Module):
     halo: object = None
 
 
-# Geometry fields indexed by real particle (leading axis N)
-ROW_FIELDS = ("X", "mass", "nbr", "mask", "partner_row", "partner_slot", "nbr_sign", "dX", "grad0", "w0", "area0",
-              "area_norm", "damage_region", "strength_scale", "L0", "gt0", "bc_mask", "bc_value", "F0", "u_ref", "V00")
-# Geometry fields indexed by extended particle (leading axis N + G)
+# Geometry fields indexed by real particle (leading axis N), each with how the
+# padding rows of a sharded run (particles with no bonds, jaxsph.parallel.shard)
+# are filled: "zero", "one", "false", "true", "eye" (an identity matrix per row),
+# "template" (the last real particle's row), "position" (points away from every
+# body), "self" (the row's own index: bonds to itself, all masked), "slot" (0..K-1)
+ROW_PADDING = {"X": "position", "mass": "template", "nbr": "self", "mask": "false", "partner_row": "self",
+               "partner_slot": "slot", "nbr_sign": "one", "dX": "zero", "grad0": "zero", "w0": "zero",
+               "area0": "zero", "area_norm": "one", "damage_region": "zero", "strength_scale": "one", "L0": "eye",
+               "gt0": "zero", "bc_mask": "true", "bc_value": "zero", "F0": "eye", "u_ref": "zero", "V00": "one"}
+ROW_FIELDS = tuple(ROW_PADDING)
+# particle-index fields and the index space they point into: "extended" (real
+# particles then ghosts, N + G) or "real" (N)
+INDEX_FIELDS = {"nbr": "extended", "partner_row": "real", "ghost_src": "real", "gauge_idx": "real"}
+# Geometry fields indexed by extended particle (leading axis N + G); padded with the template
 EXT_FIELDS = ("spacing", "V0", "K_c", "rho_c", "c_c", "body_e")
+# State fields' padding rows (history arrays: the template's row)
+STATE_PADDING = {"u": "zero", "v": "zero", "s": "zero", "p": "zero", "q": "zero", "E": "zero", "eps_p": "zero",
+                 "F": "eye", "d": "zero", "D": "zero", "flag": "zero", "S": "zero", "t_break": "inf",
+                 "l_touch": "inf"}
 
 
 class Static(eqx.Module):

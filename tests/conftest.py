@@ -2,6 +2,8 @@
 strict dtype promotion (an implicit float32 <-> float64 mix is an error, as in
 equinox's suite), shared (session-cached) runs."""
 
+import os
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -69,7 +71,7 @@ SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mo
 # a unit not listed keeps its place after these.  Moving a group moves all its
 # tests together (its module-scoped run is still set up once).
 LONG_FIRST = (
-    "tests/test_calibration_fit.py::test_twin_fit_writes_outputs_and_finds_the_shift",
+    "tests/test_calibration_fit.py::test_twin_fit_writes_outputs_and_fits_to_the_noise",
     "tests/test_hostile_inputs.py::test_sigkill_at_random_moments_then_resume",
     "panov_damage_1d_0.1mm",
     "test_taylor::coarse",
@@ -115,3 +117,34 @@ def pytest_collection_modifyitems(config, items):
     rank = {u: k for k, u in enumerate(LONG_FIRST)}
     order = {id(it): (rank.get(_unit(it), len(rank)), k) for k, it in enumerate(items)}
     items.sort(key=lambda it: order[id(it)])
+
+
+# ---- where the suite's time goes: compilations per test (opt-in) ----
+# ``JAXSPH_COMPILE_LOG=DIR pytest ...`` writes one JSON line per XLA backend
+# compilation to DIR/<worker>.jsonl: the test that was running, the seconds
+# (jax.monitoring's backend-compile event) and whether the persistent cache
+# served it.  ``python tests/compile_log.py DIR`` sums them.
+_COMPILE_LOG = os.environ.get("JAXSPH_COMPILE_LOG")
+_CURRENT = {"test": "(collection)"}
+
+if _COMPILE_LOG:
+    import json as _json
+
+    from jax import monitoring as _monitoring
+
+    os.makedirs(_COMPILE_LOG, exist_ok=True)
+    _log_file = open(os.path.join(_COMPILE_LOG, f"{os.environ.get('PYTEST_XDIST_WORKER', 'main')}.jsonl"), "a")
+
+    def _on_duration(event, duration, **kw):
+        if event in ("/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_retrieval_time_sec"):
+            _log_file.write(_json.dumps({"test": _CURRENT["test"], "event": event.rsplit("/", 1)[-1],
+                                         "s": duration}) + "\n")
+            _log_file.flush()
+
+    _monitoring.register_event_duration_secs_listener(_on_duration)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _CURRENT["test"] = item.nodeid
+    yield

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from jaxsph.time.loop import SimulationError, chunk_plan, grown, run_chunks
+from jaxsph.time.loop import SimulationError, block_scan, chunk_capacity, chunk_plan, grown, run_chunks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,12 +27,20 @@ class Toy:
     max_reallocs = 3
     overflow_message = "keeps overflowing"
     calls: list = dataclasses.field(default_factory=list)
+    capacities: set = dataclasses.field(default_factory=set)
 
-    def advance(self, c, n_outer, n_inner):
+    record_axis = 0
+
+    def advance(self, c, n_outer, n_inner, capacity):
+        """``n_outer`` blocks; the records padded with zeros to ``capacity``
+        (what a program compiled for ``capacity`` blocks returns)."""
+        assert n_outer <= capacity
         self.calls.append((c.step, n_outer))
-        steps = c.step + n_inner * np.arange(1, n_outer + 1)
+        self.capacities.add(capacity)
+        pad = np.zeros(capacity - n_outer)
+        steps = np.concatenate([c.step + n_inner * np.arange(1, n_outer + 1), pad])
         new = Carry(step=c.step + n_outer * n_inner, x=c.x + n_outer * n_inner)
-        return new, (steps, c.x + n_inner * np.arange(1, n_outer + 1))
+        return new, (steps, np.concatenate([c.x + n_inner * np.arange(1, n_outer + 1), pad]))
 
     def overflowed(self, c):
         return c.step > self.capacity
@@ -92,3 +100,38 @@ def test_gives_up_on_a_list_that_keeps_overflowing():
 
     with pytest.raises(SimulationError, match="keeps overflowing"):
         run_chunks(Stuck(capacity=5), Carry(0, 0.0), n_out=12, n_inner=2, per_chunk=4)
+
+
+def test_every_chunk_runs_one_program_of_fixed_capacity():
+    """Chunks of 4, 4, 4 and a last one of 2 records (and chunks cut short by
+    a hook) all run the program compiled for the capacity; the padding
+    records are cut off."""
+    toy = Toy()
+    lp = run_chunks(toy, Carry(0, 0.0), n_out=14, n_inner=2, per_chunk=4, capacity=chunk_capacity(2, 20),
+                    chunk_len=lambda done, m: min(m, 3) if done == 4 else m)
+    assert chunk_capacity(2, 20) == 10 and chunk_capacity(50, 20) == 1
+    assert toy.capacities == {10} and [c[1] for c in toy.calls] == [4, 3, 4, 3]
+    np.testing.assert_array_equal(np.concatenate([r[0] for r in lp.recs]), 2 * np.arange(1, 15))
+
+
+def test_active_blocks_equal_a_scan_of_that_length():
+    """block_scan with ``n_active`` blocks of a capacity runs exactly the
+    steps of a scan of ``n_active`` blocks: the same carry and records, bit
+    for bit, and zeros after them."""
+    import jax
+    import jax.numpy as jnp
+
+    def step(c):
+        c = c * 1.000001 + jnp.sin(c)
+        return c, c.sum()
+
+    def record(c, outs):
+        return c.sum() + outs[-1], jnp.max(outs)
+
+    x0 = jnp.linspace(0.1, 1.0, 7)
+    c_ref, r_ref = block_scan(step, record, x0, 3, 5)
+    c, r = jax.jit(lambda x, k: block_scan(step, record, x, 8, 5, n_active=k))(x0, jnp.int32(3))
+    np.testing.assert_array_equal(np.asarray(c), np.asarray(c_ref))
+    for a, b in zip(r, r_ref):
+        np.testing.assert_array_equal(np.asarray(a)[:3], np.asarray(b))
+        assert np.all(np.asarray(a)[3:] == 0)

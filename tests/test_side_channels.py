@@ -136,3 +136,23 @@ def test_model_switches_are_classes():
     law = registry.DAMAGE_LAWS["cochran-banner"]
     assert type(law({"damage.volume": "bond", "damage.d_crit": 7e-4}, float)) is dmg.CochranBanner
     assert type(law({"damage.volume": "particles", "damage.d_crit": 7e-4}, float)) is dmg.CochranBannerParticles
+
+
+MAX_FUNCTION_LINES = 80  # issue: "no function longer than ~80 lines" (signature and docstring included)
+
+
+def long_functions(tree, limit=MAX_FUNCTION_LINES):
+    """``(name, line, length)`` of every function or method longer than ``limit`` lines."""
+    return [(n.name, n.lineno, n.end_lineno - n.lineno + 1) for n in ast.walk(tree)
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > limit]
+
+
+def test_the_length_check_sees_a_long_function():
+    body = "\n".join(f"    x{i} = {i}" for i in range(81))
+    assert long_functions(ast.parse(f"def f():\n{body}\n")) == [("f", 1, 82)]
+    assert long_functions(ast.parse("def g():\n    return 1\n")) == []
+
+
+def test_no_function_is_longer_than_a_screen():
+    found = [(rel, *hit) for rel in _modules() for hit in long_functions(_tree(rel))]
+    assert found == [], f"functions over {MAX_FUNCTION_LINES} lines (name, line, length): {found}"

@@ -72,7 +72,7 @@ from ..sph.neighbours import _compact, _hash, _list_counts, _scan_buckets
 from ..time import step as tlstep
 from ..time.checks import check
 from ..time.driver import TLSolver
-from ..time.loop import SimulationError, block_scan, chunk_plan, first_failed_step, grown, run_chunks
+from ..time.loop import SimulationError, block_scan, chunk_capacity, chunk_plan, first_failed_step, grown, run_chunks
 from ..time.scan import total_energy
 from ..time.scan import energies as tl_energies
 from ..time.ul_driver import ULSolver
@@ -359,11 +359,13 @@ def _records(c: CoupledCarry, kes, ulg, tlg, tls):
 
 
 @eqx.filter_jit
-def advance_coupled(carry: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip, xs, n_outer: int, n_inner: int):
+def advance_coupled(carry: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip, xs, n_outer: int, n_inner: int,
+                    n_active=None):
     """``n_outer`` blocks of ``n_inner`` coupled steps, a record
-    (:func:`_records`) after each (:func:`jaxsph.time.loop.block_scan`)."""
+    (:func:`_records`) after each (:func:`jaxsph.time.loop.block_scan`;
+    ``n_active``: only the first blocks)."""
     return block_scan(lambda c: coupled_step(c, ulp, ulg, uls, tlp, tlg, tls, ip, xs),
-                      lambda c, kes: _records(c, kes, ulg, tlg, tls), carry, n_outer, n_inner)
+                      lambda c, kes: _records(c, kes, ulg, tlg, tls), carry, n_outer, n_inner, n_active=n_active)
 
 
 # ---- construction and driver ------------------------------------------------------------
@@ -488,11 +490,12 @@ class CoupledSolver:
     sim: CoupledSimulation
     max_reallocs = 30
     overflow_message = "neighbour lists keep overflowing; particles are clustering"
+    record_axis = 0
 
-    def advance(self, carry, n_outer, n_inner):
+    def advance(self, carry, n_outer, n_inner, capacity):
         s = self.sim
         return advance_coupled(carry, s.ul.params, s.ul.geom, s.ul.static, s.tl.params, s.tl.geom, s.tl.static,
-                               s.ip, s.xs, n_outer, n_inner)
+                               s.ip, s.xs, capacity, n_inner, jnp.asarray(n_outer, jnp.int32))
 
     def overflowed(self, c) -> bool:
         return bool(c.ul.nl.overflow) or bool(c.tl.clist.overflow) or bool(c.xl.overflow)
@@ -555,7 +558,7 @@ def run_coupled(sim: CoupledSimulation, t_end: float, output_dt: float | None = 
         return solver, carry, False
 
     lp = run_chunks(CoupledSolver(sim), sim.carry, n_out, n_inner, per_chunk,
-                    on_chunk=None if callback is None else on_chunk)
+                    on_chunk=None if callback is None else on_chunk, capacity=chunk_capacity(n_inner, chunk_steps))
     carry, err_msg = lp.carry, lp.error
     cat = lambda k: np.concatenate([r[k] for r in lp.recs])  # noqa: E731
     sim = lp.solver.sim

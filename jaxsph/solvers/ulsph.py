@@ -503,9 +503,10 @@ def energies(st: ULState, ke, geom):
 
 
 @eqx.filter_jit
-def advance(carry: ULCarry, params, geom, static, n_outer: int, n_inner: int):
+def advance(carry: ULCarry, params, geom, static, n_outer: int, n_inner: int, n_active=None):
     """``n_outer × n_inner`` steps, a record after every ``n_inner``:
-    ``(t [T], energies [T, 3], momentum [T, d], p_max [T], x_at_p_max [T, d])``."""
+    ``(t [T], energies [T, 3], momentum [T, d], p_max [T], x_at_p_max [T, d])``
+    (``n_active``: only the first blocks, :func:`jaxsph.time.loop.block_scan`)."""
 
     def record(c, kes):
         st = c.state
@@ -513,7 +514,7 @@ def advance(carry: ULCarry, params, geom, static, n_outer: int, n_inner: int):
         mom = jnp.sum(geom.mass[:, None] * st.v, axis=0)
         return st.t, energies(st, kes[-1], geom), mom, st.p[k], st.x[k]
 
-    return block_scan(lambda c: step(c, params, geom, static), record, carry, n_outer, n_inner)
+    return block_scan(lambda c: step(c, params, geom, static), record, carry, n_outer, n_inner, n_active=n_active)
 
 
 # ---- construction ------------------------------------------------------------------
@@ -528,6 +529,19 @@ def _slices(body_material):
             out.append((start, k, int(bm[start])))
             start = k
     return tuple(out)
+
+
+def _allocate_neighbours(st, kern, geom, static, capacity):
+    """The neighbour list at t = 0: its occupancy measured (cells and rows
+    doubled until nothing overflows), then allocated with a margin."""
+    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static, capacity=capacity)
+    while bool(nl.overflow):
+        static = dataclasses.replace(static, cell_capacity=2 * static.cell_capacity)
+        nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static, capacity=nl.idx.shape[1] * 2)
+    need = int(nl.max_count)
+    static = dataclasses.replace(static, capacity=need + max(4, need // 2))
+    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static)
+    return static, nl, r_b
 
 
 def build(X, spacing, materials, body_material=None, *, rho=None, velocity=None, E=None, h_factor=1.3,
@@ -592,15 +606,8 @@ def build(X, spacing, materials, body_material=None, *, rho=None, velocity=None,
                       stress=stress if stress is not None else NoArtificialStress(),
                       gradient=gradient if gradient is not None else PlainGradient(),
                       form=form if form is not None else VolumeForm(), burn=burn)
-    # measure the neighbour occupancy at t = 0 and allocate with margin
-    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static,
-                                   capacity=4 * int(np.ceil((r_est / sp.min()) ** dim)) + 8)
-    while bool(nl.overflow):
-        static = dataclasses.replace(static, cell_capacity=2 * static.cell_capacity)
-        nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static, capacity=nl.idx.shape[1] * 2)
-    need = int(nl.max_count)
-    static = dataclasses.replace(static, capacity=need + max(4, need // 2))
-    nl, r_b = build_neighbours_jit(st.x, st.h, kern, geom, static)
+    static, nl, r_b = _allocate_neighbours(st, kern, geom, static,
+                                           capacity=4 * int(np.ceil((r_est / sp.min()) ** dim)) + 8)
     if dt is None:
         c0 = np.asarray(sound_speed(st, params, geom, static))
         if burn is not None:

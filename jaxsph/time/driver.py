@@ -24,11 +24,12 @@ import sys
 import threading
 import time
 
+import jax.numpy as jnp
 import numpy as np
 
 from .checks import NAN_FIELDS
 from ..sph import rereference as _rr
-from .loop import SimulationError, chunk_plan, first_failed_step, grown, run_chunks
+from .loop import SimulationError, chunk_capacity, chunk_plan, first_failed_step, grown, run_chunks
 from .scan import advance, total_energy
 from .step import initial_contact_list
 
@@ -116,10 +117,12 @@ class TLSolver:
     allow_growth: bool = True
     max_reallocs = 20
     overflow_message = "contact list keeps overflowing; particles are clustering (check the input)"
+    record_axis = 0
 
-    def advance(self, carry, n_outer, n_inner):
+    def advance(self, carry, n_outer, n_inner, capacity):
         s = self.sim
-        return self.advance_fn(carry, s.params, s.geom, s.static, n_outer, n_inner)
+        return self.advance_fn(carry, s.params, s.geom, s.static, capacity, n_inner,
+                               n_active=jnp.asarray(n_outer, jnp.int32))
 
     def overflowed(self, carry) -> bool:
         return bool(carry.clist.overflow)
@@ -189,7 +192,7 @@ def run(sim, t_end: float, output_dt: float | None = None, *, chunk_steps: int =
     with _Stop() if handle_signals else contextlib.nullcontext() as stop:
         hooks = _ChunkHooks(sim, carry, n_inner, n_out, writer, log, checkpoint, checkpoint_every, stop, recs, t0)
         lp = run_chunks(solver, carry, n_out, n_inner, per_chunk, done=done, recs=recs, chunk_len=hooks.chunk_len,
-                        on_chunk=hooks)
+                        on_chunk=hooks, capacity=chunk_capacity(n_inner, chunk_steps))
         sim, carry, err_msg = lp.solver.sim, lp.carry, lp.error
         stopped_by = stop.signal if lp.stopped else None
         res = _result(dataclasses.replace(sim, carry=carry), recs, time.perf_counter() - t0, lp.jit_s, lp.reallocs)

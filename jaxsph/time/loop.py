@@ -3,8 +3,13 @@ chunk loop every driver runs.
 
 A run is ``n_out`` records, one after every ``n_inner`` steps, computed in
 jitted chunks of up to ``per_chunk`` records (:func:`chunk_plan`).  Inside a
-chunk, :func:`block_scan` scans ``n_outer`` blocks of ``n_inner`` steps
-(the solver's pure ``step``, then its ``record`` of the block).  Between
+chunk, :func:`block_scan` runs ``n_outer`` blocks of ``n_inner`` steps
+(the solver's pure ``step``, then its ``record`` of the block).  The
+driver's chunks are compiled for a fixed *capacity* of blocks
+(:func:`chunk_capacity`) with the number of blocks traced, so a shorter
+chunk (the last one, one cut at a snapshot or a reference update, another
+``t_end``) runs the same program: the run's length and its output times do
+not multiply compilations.  Between
 chunks, :func:`run_chunks` (the host side, the only Python loop) asks the
 solver (:class:`Solver`)
 
@@ -37,11 +42,12 @@ import time
 from typing import Callable, Protocol
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-__all__ = ["SimulationError", "Solver", "Loop", "chunk_plan", "block_scan", "grown", "first_failed_step",
-           "keep_records", "run_chunks"]
+__all__ = ["SimulationError", "Solver", "Loop", "chunk_plan", "chunk_capacity", "block_scan", "grown",
+           "first_failed_step", "keep_records", "run_chunks"]
 
 
 class SimulationError(RuntimeError):
@@ -53,8 +59,11 @@ class Solver(Protocol):
     ``step`` and ``record`` are the arguments its ``advance`` gives
     :func:`block_scan`).
 
-    ``advance(carry, n_outer, n_inner) -> (carry, records)``: one jitted
-    chunk.  ``overflowed(carry) -> bool``: a list of the chunk's end
+    ``advance(carry, n_outer, n_inner, capacity) -> (carry, records)``: one
+    jitted chunk of ``n_outer`` blocks, compiled for ``capacity`` blocks
+    (``n_outer`` traced: the records past it are padding, cut off on the
+    host along the solver's ``record_axis``, 0 but for a batch of runs).
+    ``overflowed(carry) -> bool``: a list of the chunk's end
     overflowed.  ``reallocate(start, new) -> (solver, carry)``: the solver
     with grown capacities and ``start`` with its lists rebuilt (may raise
     :class:`SimulationError` when growth is not allowed).
@@ -64,8 +73,9 @@ class Solver(Protocol):
 
     max_reallocs: int
     overflow_message: str
+    record_axis: int
 
-    def advance(self, carry, n_outer: int, n_inner: int): ...
+    def advance(self, carry, n_outer: int, n_inner: int, capacity: int): ...
 
     def overflowed(self, carry) -> bool: ...
 
@@ -88,8 +98,15 @@ def chunk_plan(dt, t_end, output_dt, chunk_steps):
     return n_inner, n_out, per_chunk
 
 
+def chunk_capacity(n_inner: int, chunk_steps: int) -> int:
+    """Blocks a driver's chunk program is compiled for: ``chunk_steps //
+    n_inner`` (at least 1), whatever the run's length (:func:`block_scan`
+    with ``n_active``)."""
+    return max(1, chunk_steps // n_inner)
+
+
 def block_scan(step: Callable, record: Callable, carry, n_outer: int, n_inner: int, *, unroll: int = 1,
-               checkpoint: bool = False):
+               checkpoint: bool = False, n_active=None):
     """``n_outer`` blocks of ``n_inner`` steps (traced, not jitted).
 
     ``step(carry) -> (carry, out)`` is one step; ``record(carry, outs) ->
@@ -98,7 +115,12 @@ def block_scan(step: Callable, record: Callable, carry, n_outer: int, n_inner: i
     over the blocks.  ``unroll``: steps of a block unrolled;
     ``checkpoint``: each block rematerialised in the backward pass
     (``jax.checkpoint`` on the block), so reverse-mode memory is one carry
-    per block plus one block's steps."""
+    per block plus one block's steps.
+
+    ``n_active`` (a traced integer ≤ ``n_outer``): only the first
+    ``n_active`` blocks run (a ``while_loop``; forward mode only), the
+    records after them are zeros: one program for every chunk length up to
+    the capacity ``n_outer``."""
 
     def inner(c, _):
         return step(c)
@@ -107,8 +129,24 @@ def block_scan(step: Callable, record: Callable, carry, n_outer: int, n_inner: i
         c, outs = lax.scan(inner, c, None, length=n_inner, unroll=unroll)
         return c, record(c, outs)
 
+    if n_active is not None:
+        return _while_blocks(block, carry, n_outer, n_active)
     body = jax.checkpoint(block) if checkpoint else block
     return lax.scan(body, carry, None, length=n_outer)
+
+
+def _while_blocks(block, carry, capacity: int, n_active):
+    shapes = jax.eval_shape(lambda c: block(c, None)[1], carry)
+    buf = jax.tree_util.tree_map(lambda s: jnp.zeros((capacity,) + s.shape, s.dtype), shapes)
+
+    def body(val):
+        i, c, buf = val
+        c, r = block(c, None)
+        buf = jax.tree_util.tree_map(lambda b, x: lax.dynamic_update_index_in_dim(b, x, i, 0), buf, r)
+        return i + 1, c, buf
+
+    _, carry, buf = lax.while_loop(lambda v: v[0] < n_active, body, (jnp.zeros((), jnp.int32), carry, buf))
+    return carry, buf
 
 
 def grown(capacity: int, cell_capacity: int, max_count: int, extra: int = 4):
@@ -156,9 +194,13 @@ class Loop:
 
 
 def run_chunks(solver: Solver, carry, n_out: int, n_inner: int, per_chunk: int, *, done: int = 0, recs=None,
-               chunk_len: Callable | None = None, on_chunk: Callable | None = None) -> Loop:
+               chunk_len: Callable | None = None, on_chunk: Callable | None = None,
+               capacity: int | None = None) -> Loop:
     """Run chunks until ``n_out`` records are done (from ``done``), a check
     fails, or ``on_chunk`` asks to stop.
+
+    Every chunk runs the program compiled for ``capacity`` blocks (default
+    ``per_chunk``; drivers pass :func:`chunk_capacity`), whatever its length.
 
     ``chunk_len(done, m) -> m`` may shorten the next chunk (the writer's
     snapshots, an updated reference).  After each accepted chunk
@@ -166,14 +208,16 @@ def run_chunks(solver: Solver, carry, n_out: int, n_inner: int, per_chunk: int, 
     sees it (output, log, monitors) and may replace the solver and carry
     (an updated reference); with ``error`` set the loop stops after it."""
     recs = [] if recs is None else recs
+    cap = max(per_chunk, capacity or 0)
     reallocs, jit_s, error, stop = 0, None, None, False
     while done < n_out:
         m = min(per_chunk, n_out - done)
         if chunk_len is not None:
             m = chunk_len(done, m)
         tc = time.perf_counter()
-        new, rec = solver.advance(carry, m, n_inner)
-        rec = jax.tree_util.tree_map(np.asarray, rec)
+        new, rec = solver.advance(carry, m, n_inner, cap)
+        cut = (slice(None),) * solver.record_axis + (slice(0, m),)
+        rec = jax.tree_util.tree_map(lambda a: np.asarray(a)[cut], rec)
         jit_s = time.perf_counter() - tc if jit_s is None else jit_s
         if solver.overflowed(new):
             solver, carry = solver.reallocate(carry, new)

@@ -49,7 +49,7 @@ def momentum(state, geom, static=None):
 
 
 def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, gauges_only: bool = False,
-            checkpoint: bool = False):
+            checkpoint: bool = False, n_active=None):
     """Run ``n_outer × n_inner`` steps; record after every ``n_inner`` steps.
 
     Returns ``(carry, records)``: ``records = (t [n_outer], gauges [n_outer,
@@ -65,20 +65,26 @@ def advance(carry: Carry, params, geom, static, n_outer: int, n_inner: int, *, g
     then has no inner loop over stacked residuals (1-D Panov: gradient /
     forward CPU time 8.2 -> 5.5, ``benchmarks/grad_memory.py``).
 
+    ``n_active`` (an int32 array): run only the first ``n_active`` blocks
+    of a program compiled for ``n_outer`` (the driver's chunks:
+    :func:`jaxsph.time.loop.block_scan`); the records after them are zeros.
+
     The first call sets the allocator to keep freed buffers
     (:func:`jaxsph.allocator.keep_heap`).
     """
     keep_heap()
-    return _advance(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint)
+    return _advance(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint,
+                    n_active=n_active)
 
 
 @eqx.filter_jit
-def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
+def _advance(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint, n_active=None):
     """The jitted body of :func:`advance`."""
-    return blocks(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint)
+    return blocks(carry, params, geom, static, n_outer, n_inner, gauges_only=gauges_only, checkpoint=checkpoint,
+                  n_active=n_active)
 
 
-def blocks(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint):
+def blocks(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkpoint, n_active=None):
     """The scan of :func:`advance` (traced, not jitted): ``n_outer`` blocks of
     ``n_inner`` steps, a record after each (:func:`jaxsph.time.loop.block_scan`);
     also one shard's body under ``shard_map`` (:mod:`jaxsph.halo`, whose
@@ -93,4 +99,4 @@ def blocks(carry, params, geom, static, n_outer, n_inner, *, gauges_only, checkp
 
     unroll = min(n_inner, UNROLL_MAX) if checkpoint else 1
     return block_scan(lambda c: step(c, params, geom, static), record, carry, n_outer, n_inner, unroll=unroll,
-                      checkpoint=checkpoint)
+                      checkpoint=checkpoint, n_active=n_active)

@@ -14,10 +14,11 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import jax.numpy as jnp
 import numpy as np
 
 from ..solvers import ulsph
-from .loop import SimulationError, chunk_plan, first_failed_step, grown, run_chunks
+from .loop import SimulationError, chunk_capacity, chunk_plan, first_failed_step, grown, run_chunks
 
 __all__ = ["ULResult", "ULSolver", "run_ul"]
 
@@ -55,10 +56,11 @@ class ULSolver:
     sim: ulsph.ULSimulation
     max_reallocs = 20
     overflow_message = "neighbour list keeps overflowing; particles are clustering"
+    record_axis = 0
 
-    def advance(self, carry, n_outer, n_inner):
+    def advance(self, carry, n_outer, n_inner, capacity):
         s = self.sim
-        return ulsph.advance(carry, s.params, s.geom, s.static, n_outer, n_inner)
+        return ulsph.advance(carry, s.params, s.geom, s.static, capacity, n_inner, jnp.asarray(n_outer, jnp.int32))
 
     def overflowed(self, carry) -> bool:
         return bool(carry.nl.overflow)
@@ -93,7 +95,7 @@ def run_ul(sim: ulsph.ULSimulation, t_end: float, output_dt: float | None = None
     ke0 = 0.5 * float(np.sum(np.asarray(sim.geom.mass)[:, None] * np.asarray(st0.v) ** 2))
     e0 = float(np.sum(np.asarray(ulsph.energies(st0, ke0, sim.geom))))
     t0 = time.perf_counter()
-    lp = run_chunks(ULSolver(sim), sim.carry, n_out, n_inner, per_chunk)
+    lp = run_chunks(ULSolver(sim), sim.carry, n_out, n_inner, per_chunk, capacity=chunk_capacity(n_inner, chunk_steps))
     cat = lambda k: np.concatenate([r[k] for r in lp.recs])  # noqa: E731
     sim = dataclasses.replace(lp.solver.sim, carry=lp.carry)
     res = ULResult(time=cat(0), energy=cat(1), momentum=cat(2), p_max=cat(3), x_p_max=cat(4), sim=sim,
