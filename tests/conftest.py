@@ -106,7 +106,27 @@ def _unit(item):
     return (m.args[0] if m.args else m.kwargs.get("name")) if m is not None else item.nodeid
 
 
+def _slow_units():
+    """``(tests, fixtures)`` of tests/slow.txt (written by tests/measure_slow.py)."""
+    tests, fixtures = set(), set()
+    path = os.path.join(os.path.dirname(__file__), "slow.txt")
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line.startswith("fixture "):
+            fixtures.add(line[len("fixture "):])
+        elif line:
+            tests.add(line)
+    return tests, fixtures
+
+
 def pytest_collection_modifyitems(config, items):
+    slow_tests, slow_fixtures = _slow_units()
+    for item in items:
+        path = item.nodeid.split("::", 1)[0]
+        if item.nodeid in slow_tests or any(f"{path}::{f}" in slow_fixtures for f in item.fixturenames):
+            item.add_marker(pytest.mark.slow)
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else None
         names = SHARED_RUNS.get(module, ())

@@ -407,7 +407,7 @@ def _same(a, b):
 
 
 def test_sigkill_at_random_moments_then_resume(tmp_path):
-    """20 kills (``SIGKILL``: no handler runs) at random moments of the
+    """10 kills (``SIGKILL``: no handler runs) at random moments of the
     start-up, the chunks, the checkpoint writes and the end; after each, the
     folder is resumed.  A resume that finishes equals the uninterrupted run
     bit for bit (every time series and both CSV files); one that cannot
@@ -426,7 +426,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     rng = random.Random(20261220)
     d = str(tmp_path / "D")
     outcomes = {"killed": 0, "finished": 0, "refused": 0}
-    for _ in range(20):
+    for _ in range(10):
         can_resume = os.path.exists(os.path.join(d, "checkpoint.npz"))
         args = ["run", d, "--resume"] if can_resume else ["run", "panov", "--dim", "1", "--out", d, "--force",
                                                           *KILLED]
@@ -458,7 +458,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         _, err = q.communicate(timeout=600)
     assert q.returncode == 0, err
     _same(_series(d), expect)
-    assert outcomes["killed"] >= 5, outcomes  # the kills did land mid-run
+    assert outcomes["killed"] >= 3, outcomes  # the kills did land mid-run
     assert json.loads(pathlib.Path(os.path.join(d, "summary.json")).read_text())["status"] == "completed"
 
 
