@@ -216,6 +216,28 @@ def _fragmentation(data):
     return _table(head, out, ["---:", "---:", "---", "---:", "---:", "---:", "---:", "---", "---:", "---"])
 
 
+def _memory_per_particle(data):
+    """``benchmarks/memory_per_particle.py`` output: totals per particle, then each run's largest arrays."""
+    head = ["dtype", "N", "K", "C", "state", "contact list", "geometry", "XLA arguments", "XLA outputs",
+            "XLA temporaries", "aliased"]
+    rows = []
+    for r in data["runs"]:
+        t, x = r["totals_per_particle"], r["xla_per_particle"]
+        rows.append([r["dtype"], r["N"], r["K"], r["contact_slots"]]
+                    + [f"{t[k]:.0f} B" for k in ("state", "clist", "geom")]
+                    + [f"{x.get(k, 0):.0f} B" for k in ("argument_size_in_bytes", "output_size_in_bytes",
+                                                      "temp_size_in_bytes", "alias_size_in_bytes")])
+    out = [_table(head, rows, ["---"] + ["---:"] * 10)]
+    for r in data["runs"]:
+        big = sorted(r["arrays"], key=lambda a: -a["bytes"])[:10]
+        out.append(f"\n\nLargest arrays, {r['dtype']} (bytes per particle, per slot):\n\n" + _table(
+            ["array", "shape", "dtype", "B / particle", "B / slot"],
+            [[f"`{a['array']}`", "×".join(map(str, a["shape"])), a["dtype"], f"{a['per_particle']:.0f}",
+              f"{a['per_slot']:.1f}" if a["per_slot"] is not None else "–"] for a in big],
+            ["---", "---", "---", "---:", "---:"]))
+    return "".join(out)
+
+
 def render_table(rel):
     path = ROOT / rel
     if path.is_dir():
@@ -234,6 +256,8 @@ def render_table(rel):
         body = _coverage(data)
     elif "fitted" in data and "levels" in data:
         body = _fit_json(data)
+    elif data.get("benchmark") == "memory_per_particle":
+        body = _memory_per_particle(data)
     elif "piece_mass_of_rho_t_lc" in data:
         body = _fragmentation(data)
     else:
