@@ -243,7 +243,7 @@ def _geometry(table, bond, ghosts, dim, dtype, *, X, mass, spacing, V0, K_c, rho
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
         ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
         nbr=i32(table.nbr), mask=jax.device_put(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), nbr_sign=jax.device_put(sign_e.astype(dtype)[table.nbr]),
+        partner_slot=i32(table.partner_slot), nbr_sign=jax.device_put(sign_e.astype(np.int8)[table.nbr]),
         dX=f(table.dX), **{k: jax.device_put(v) for k, v in bond.items()},
         L0=_device(np.zeros((n, dim, dim), dtype), dtype), gt0=_device(np.zeros((n, table.K, dim), dtype), dtype),
         bc_mask=jax.device_put(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),

@@ -74,13 +74,13 @@ class Geometry(eqx.Module):
     mask: jax.Array  # [N, K] bool
     partner_row: jax.Array  # [N, K] int
     partner_slot: jax.Array  # [N, K] int
-    nbr_sign: jax.Array  # [N, K, d] reflection of the partner (1 for real partners)
+    nbr_sign: jax.Array  # [N, K, d] int8 reflection of the partner (1 for real partners)
     dX: jax.Array  # [N, K, d] cm, X_j - X_i
     grad0: jax.Array  # [N, K, d] 1/cm^(d+1), ∇_{X_i} W(X_i - X_j, h_ij)
     w0: jax.Array  # [N, K] 1/cm^d, W(|X_ij|, h_ij)
     area0: jax.Array  # [N, K] |A_ij| = V0_i V0_j |∇₀W_ij| (Swegle interaction area)
     area_norm: jax.Array  # [N, K] dimension-consistent normalising area (damage.normalised_area)
-    damage_region: jax.Array  # [N, K] 1 where the bond may be damaged (both ends in the region)
+    damage_region: jax.Array  # [N, K] bool: the bond may be damaged (both ends in the region)
     strength_scale: jax.Array  # [N, K] per-bond multiplier of Σ (1; seeded scatter for flaws), equal on both copies
     L0: jax.Array  # [N, d, d] correction matrix of the intact reference bonds
     gt0: jax.Array  # [N, K, d] corrected reference gradients L0 g

@@ -148,12 +148,13 @@ class BondDamage(AbstractDamage):
         T = 0.5 * (Ti + Tj)
         sig = self.spall_strength * geom.strength_scale
         above = lambda Tb: self._above(Tb, sig, st.D.dtype)  # noqa: E731
-        flag = jnp.maximum(st.flag, above(T) * fm * geom.damage_region)
-        g = self.gate.open(flag, Ti, Tj, above, fm * geom.damage_region)
+        fr = fm * geom.damage_region.astype(fm.dtype)  # (a bool per bond: 0/1 exactly)
+        flag = jnp.maximum(st.flag, above(T) * fr)
+        g = self.gate.open(flag, Ti, Tj, above, fr)
         if self.ductile is not None:
             # ductile failure initiates a bond whose regularised index reached 1; its growth law then
             # runs as for a spall-initiated bond, whatever the traction (the gate is open for it)
-            fd = self.ductile.bond_flag(st, geom, self.width) * fm * geom.damage_region
+            fd = self.ductile.bond_flag(st, geom, self.width) * fr
             flag, g = jnp.maximum(flag, fd), jnp.maximum(g, fd * self.ductile.gate(Ti, Tj, st.D.dtype))
 
         D, S = self.law.grow(g, st.D, st.S, self._bond_fields(st, geom, static, dt, xij, l, J), self.width)

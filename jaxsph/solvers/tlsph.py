@@ -144,7 +144,7 @@ def internal_force(P, L, geom, force_weight):
     t = coef[..., None] * matvec(B[:, None], geom.grad0)  # [N, K, d]
     t_partner = partner_values(t, geom)
     if geom.ghost_src.shape[0]:  # the ghost reflection (identity without ghosts)
-        t_partner = t_partner * geom.nbr_sign
+        t_partner = t_partner * geom.nbr_sign.astype(t_partner.dtype)  # (int8 ±1: exact)
     return jnp.sum(t - jnp.where(geom.mask[..., None], t_partner, 0.0), axis=1)
 
 

@@ -321,7 +321,7 @@ def bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, 
     region = np.ones(n, bool) if damage_region is None else np.asarray(damage_region, bool)
     region_e = np.concatenate([region, region[ghosts.src]])
     K = table.K
-    out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), dtype)
+    out = {k: np.empty((n, K, dim) if k == "grad0" else (n, K), bool if k == "damage_region" else dtype)
            for k in ("grad0", "w0", "area0", "area_norm", "damage_region")}
     step = max(1, ROW_CHUNK // max(K, 1))
     put = jax.device_put  # (jnp.asarray of a numpy array compiles a copy per shape)
@@ -341,7 +341,7 @@ def bond_geometry(table, X, h, se, ghosts, kern, kernel, dim, n, damage_region, 
         out["w0"][rows] = np.where(mask, w, 0.0)
         out["area0"][rows] = V0[rows, None] * V0[nbr] * norm_last(g)
         out["area_norm"][rows] = np.where(mask, area_norm, 1.0)
-        out["damage_region"][rows] = region[rows, None] & region_e[nbr] & mask  # (0/1 in dtype)
+        out["damage_region"][rows] = region[rows, None] & region_e[nbr] & mask
 
     pipelined([slice(a, min(n, a + step)) for a in range(0, n, step)], start, finish)
     out["strength_scale"] = _strength_scale(table, n, scatter, seed, dtype).astype(dtype, copy=False)
