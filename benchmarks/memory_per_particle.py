@@ -38,7 +38,6 @@ def one(side: int, dtype_name: str, damage: str, steps: int) -> dict:
 
     if dtype_name == "float64":
         jax.config.update("jax_enable_x64", True)
-    import equinox as eqx
     import jax.numpy as jnp
 
     sys.path.insert(0, HERE)
@@ -78,7 +77,6 @@ def one(side: int, dtype_name: str, damage: str, steps: int) -> dict:
                                             "alias_size_in_bytes", "generated_code_size_in_bytes")
            if hasattr(ma, k)}
     total = {p: sum(r["bytes"] for r in rows if r["array"].startswith(p + ".")) for p in ("state", "clist", "geom")}
-    del eqx
     return {"side": side, "N": n, "K": K, "contact_slots": C, "dtype": dtype_name, "damage": damage,
             "steps": steps, "arrays": rows, "totals_bytes": total,
             "totals_per_particle": {k: v / n for k, v in total.items()},
