@@ -240,7 +240,11 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     ``devices`` (an int, a list of devices, or None: one device) shards the
     particle arrays over that many devices (:mod:`jaxsph.parallel`); outputs
     are in the original particle order.  On CPU the host must have been
-    started with that many devices (the CLI's ``--devices``).
+    started with that many devices (the CLI's ``--devices``).  In a run of
+    several processes (:func:`jaxsph.parallel.initialize`) every process
+    calls this alike; process 0 writes ``out``, the others run the same
+    writer in a scratch directory that is removed at the end (each write
+    gathers the state from every process).
     """
     import sys
 
@@ -252,6 +256,21 @@ def simulate(cfg: dict, out: str | None = None, *, progress: bool = False, force
     long_run = check_fits(est)
     if out is None:
         return _simulate(cfg, None, est, long_run, warn, sim, progress, False, argv, handle_signals, devices, None)
+    import jax
+
+    if jax.process_count() > 1:
+        if _resume is not None:
+            raise C.ConfigError("--resume of a run of several processes is not supported: resume it in one process")
+        if jax.process_index() > 0:
+            import shutil
+            import tempfile
+
+            scratch = tempfile.mkdtemp(prefix=f"jaxsph-process{jax.process_index()}-")
+            try:
+                return _simulate(cfg, scratch, est, long_run, lambda line: None, sim, False, False, argv,
+                                 handle_signals, devices, None)
+            finally:
+                shutil.rmtree(scratch, ignore_errors=True)
     with owned(out, argv):  # before anything is written, and before force clears anything
         check_out(out, force, resume=_resume is not None)
         return _simulate(cfg, out, est, long_run, warn, sim, progress, force, argv, handle_signals, devices, _resume)

@@ -63,6 +63,10 @@ def _parser():
     r.add_argument("--devices", type=int, default=None, metavar="N",
                    help="shard the particles over N devices (jaxsph.parallel; on CPU, N host devices are made; "
                         "default: one device)")
+    r.add_argument("--processes", type=int, default=None, metavar="P",
+                   help="run as P processes on this machine (jax.distributed; --devices N spans all of them, "
+                        "N/P per process; process 0 writes DIR); on several machines set JAXSPH_COORDINATOR, "
+                        "JAXSPH_NUM_PROCESSES and JAXSPH_PROCESS_ID instead (default: one process)")
     sub.add_parser("problems", help="list problems")
     sub.add_parser("materials", help="list the material database")
     s = sub.add_parser("show", help="print a problem's full config as TOML, or a material's values")
@@ -309,6 +313,44 @@ def _run_inner(args, argv):
     return api.simulate(cfg, out=args.out, force=args.force, **kw)
 
 
+def _launch(args, argv):
+    """``--processes P``: P copies of this command (less the option) joined
+    by jax.distributed on this machine; the exit status is the worst of them."""
+    import socket
+    import subprocess
+
+    if args.cmd != "run" or args.processes < 1:
+        print("error: --processes P (P >= 1) goes with `jaxsph run`", file=sys.stderr)
+        return 2
+    devices = args.devices or args.processes
+    if devices % args.processes:
+        print(f"error: --devices {devices} is not a multiple of --processes {args.processes}", file=sys.stderr)
+        return 2
+    rest, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--processes":
+            skip = True
+        elif not a.startswith("--processes="):
+            rest.append(a)
+    if args.devices is None:
+        rest += ["--devices", str(devices)]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    procs = []
+    for i in range(args.processes):
+        env = dict(os.environ, JAXSPH_COORDINATOR=f"127.0.0.1:{port}", JAXSPH_NUM_PROCESSES=str(args.processes),
+                   JAXSPH_PROCESS_ID=str(i))
+        env.pop("XLA_FLAGS", None)
+        quiet = {} if i == 0 else {"stdout": subprocess.DEVNULL}
+        cmd = [sys.executable, "-c", "import sys; from jaxsph.cli import main; sys.exit(main())"] + rest
+        procs.append(subprocess.Popen(cmd, env=env, **quiet))
+    codes = [p.wait() for p in procs]
+    return max(codes, key=abs)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["fit"]:  # every option is fit_spall's own (its parser prints their help)
@@ -316,7 +358,14 @@ def main(argv=None):
 
         return fit_spall.main(list(argv[1:]), prog="jaxsph fit")
     args = _parser().parse_args(argv)
-    if getattr(args, "devices", None):
+    if getattr(args, "processes", None):
+        return _launch(args, argv)
+    if os.environ.get("JAXSPH_COORDINATOR"):  # one process of several (before JAX's backend starts)
+        from .parallel import initialize
+
+        n = int(os.environ.get("JAXSPH_NUM_PROCESSES", "1"))
+        initialize(local_devices=max(1, (getattr(args, "devices", None) or n) // n))
+    elif getattr(args, "devices", None):
         from .parallel import set_host_devices
 
         set_host_devices(args.devices)  # before JAX's backend starts (CPU host devices)

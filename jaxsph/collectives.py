@@ -15,15 +15,27 @@ from types import SimpleNamespace
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
+from jax.experimental import multihost_utils
 
 from .boundaries import contact as _contact
 from .boundaries.contact import contact_needed, contact_search_radius, contact_weights
 from .sph import neighbours as _nb
 
-__all__ = ["AXIS", "Halo", "gsum", "global_errors", "contact_forces"]
+__all__ = ["AXIS", "Halo", "gsum", "global_errors", "contact_forces", "to_host"]
 
 AXIS = "p"
+
+
+def to_host(a) -> np.ndarray:
+    """``a`` as a host (numpy) array.  An array that spans devices of other
+    processes (a multi-process run, :func:`jaxsph.parallel.initialize`) is
+    gathered from every process first: every process must then call this
+    for the same arrays in the same order, as with any collective."""
+    if isinstance(a, jax.Array) and not a.is_fully_addressable:
+        return np.asarray(multihost_utils.process_allgather(a, tiled=True))
+    return np.asarray(a)
 
 
 class Halo(eqx.Module):

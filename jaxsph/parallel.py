@@ -44,15 +44,25 @@ the same bond slots in the same order; only global reductions (energies,
 momentum, gauges' sums) and the contact partner order may differ in the last
 bit (``tests/test_parallel.py``).
 
-**Beyond one machine**: call ``jax.distributed.initialize()`` in every
-process before anything else; ``jax.devices()`` is then the global device
-list, and :func:`shard` with ``devices=jax.devices()`` builds the same mesh
-over all hosts (not testable here: one machine).
+**Beyond one machine** (several processes, :func:`initialize`): every
+process calls :func:`initialize` (``jax.distributed.initialize``) before
+anything else and then runs the same program; ``jax.devices()`` is the
+global device list, and :func:`run` with ``devices=None`` (all of them)
+builds one mesh over every process.  Each process places and steps only the
+rows of its own devices (the set-up, which is numpy, runs whole in every
+process); the outputs are gathered (:func:`jaxsph.collectives.to_host`) so
+that every process returns the same :class:`~jaxsph.time.driver.Result`.
+A writer, a log or a checkpoint must then be given to every process alike
+(each of them gathers the state); :func:`jaxsph.api.simulate` writes the
+run directory from process 0 only.  Tested with two processes on one
+machine (``tests/test_multiprocess.py``: gauges equal the single-process
+run to 1e-12, and so does a gradient through the sharded scan).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import equinox as eqx
 import jax
@@ -62,6 +72,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import halo
 from .boundaries.contact import contact_search_radius
+from .collectives import to_host
 from .config import ConfigError
 from .damage import BondDamage
 from .damage.averaging import CochranBannerNonlocal, NonlocalTraction
@@ -72,8 +83,8 @@ from .time.loop import block_scan
 from .time.scan import energies, momentum
 from .time.step import initial_contact_list, step
 
-__all__ = ["Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices",
-           "default_halos"]
+__all__ = ["initialize", "process_count", "Partition", "partition_order", "shard", "unshard", "advance", "run", "mesh_of", "set_host_devices",
+           "default_halos", "to_host"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +132,41 @@ def default_halos(contact: str) -> str:
     return "explicit" if contact == "rows" else "gspmd"
 
 
+ENV = ("JAXSPH_COORDINATOR", "JAXSPH_NUM_PROCESSES", "JAXSPH_PROCESS_ID")
+
+
+def initialize(coordinator_address: str | None = None, num_processes: int | None = None,
+               process_id: int | None = None, local_devices: int | None = None) -> bool:
+    """Join a run of several processes (``jax.distributed.initialize``),
+    before JAX's backend starts.  The arguments default to the environment
+    variables ``JAXSPH_COORDINATOR`` (``host:port`` of process 0),
+    ``JAXSPH_NUM_PROCESSES`` and ``JAXSPH_PROCESS_ID``; without them (and
+    without arguments) nothing happens and False is returned.  On CPU each
+    process gets ``local_devices`` host devices (default 1), and the
+    collectives between processes go through gloo (JAX's CPU default)."""
+    env = [os.environ.get(k) for k in ENV]
+    addr = coordinator_address or env[0]
+    if addr is None and num_processes is None:
+        return False
+    missing = [k for k, v, a in zip(ENV, env, (addr, num_processes, process_id)) if v is None and a is None]
+    if missing:
+        raise ConfigError(f"a multi-process run needs {', '.join(missing)} (or the arguments of "
+                          f"jaxsph.parallel.initialize)")
+    nproc = int(num_processes if num_processes is not None else env[1])
+    pid = int(process_id if process_id is not None else env[2])
+    if not 0 <= pid < nproc:
+        raise ConfigError(f"process id {pid} is not in [0, {nproc})")
+    if local_devices is not None:
+        set_host_devices(local_devices)
+    jax.distributed.initialize(coordinator_address=addr, num_processes=nproc, process_id=pid)
+    return True
+
+
+def process_count() -> int:
+    """The number of processes of this run (1 unless :func:`initialize`)."""
+    return jax.process_count()
+
+
 def set_host_devices(k: int) -> None:
     """Ask for ``k`` CPU devices (``jax_num_cpu_devices``); only effective
     before JAX's backend starts (the CLI calls it first).  Accelerators are
@@ -136,6 +182,9 @@ def _devices(devices):
         return jax.devices()
     if isinstance(devices, int):
         avail = jax.devices()
+        if jax.process_count() > 1 and devices != len(avail):
+            raise ConfigError(f"devices = {devices} in a run of {jax.process_count()} processes: the mesh spans "
+                              f"every process's devices ({len(avail)} in all); pass devices = {len(avail)} or None")
         if devices > len(avail):
             raise ConfigError(f"devices = {devices}, but JAX sees {len(avail)} device(s) ({avail[0].platform}); on CPU "
                               f"start with XLA_FLAGS=--xla_force_host_platform_device_count={devices} "
@@ -423,18 +472,19 @@ def unshard_carry(carry, part: Partition):
     n = part.n
 
     def st(a):
-        a = np.asarray(a)
+        a = to_host(a)
         return jnp.asarray(a[:n][perm_inv]) if a.ndim >= 1 and a.shape[0] == n + part.n_pad else jnp.asarray(a)
     state = jax.tree_util.tree_map(st, carry.state)
     err = carry.errors
 
     def back(i):
-        i = int(i)
+        i = int(to_host(i))
         return jnp.asarray(part.perm[i] if 0 <= i < n else i, jnp.int32)
     errors = type(err)(cfl_step=err.cfl_step, cfl_particle=back(err.cfl_particle), cfl_ratio=err.cfl_ratio,
                        nan_step=err.nan_step, nan_particle=back(err.nan_particle), nan_field=err.nan_field)
-    clist = jax.tree_util.tree_map(lambda a: jnp.asarray(np.asarray(a)), carry.clist)
-    return type(carry)(state=state, clist=clist, errors=errors, step=jnp.asarray(np.asarray(carry.step)))
+    clist = jax.tree_util.tree_map(lambda a: jnp.asarray(to_host(a)), carry.clist)
+    errors = jax.tree_util.tree_map(lambda a: jnp.asarray(to_host(a)), errors)
+    return type(carry)(state=state, clist=clist, errors=errors, step=jnp.asarray(to_host(carry.step)))
 
 
 def unshard(sim, original):

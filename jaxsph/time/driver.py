@@ -27,6 +27,7 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
+from ..collectives import to_host
 from .checks import NAN_FIELDS
 from ..sph import rereference as _rr
 from .loop import SimulationError, chunk_capacity, chunk_plan, first_failed_step, grown, run_chunks
@@ -278,8 +279,8 @@ def chunk_line(sim, carry, rec, wall, steps_left, since=(0.0, 0)) -> str:
         tot = float(total_energy(e[-1]))
         err = f"{(tot - e0) / e0:+.2e}" if e0 else f"{tot - e0:+.2e}"
     # counted on the host (op by op, each count compiled its own small programs)
-    broken = int(np.count_nonzero((np.asarray(st.D) >= 1.0) & np.asarray(sim.geom.mask))) // 2
-    contact = int(np.count_nonzero(np.asarray(carry.clist.valid)))
+    broken = int(np.count_nonzero((to_host(st.D) >= 1.0) & to_host(sim.geom.mask))) // 2
+    contact = int(np.count_nonzero(to_host(carry.clist.valid)))
     step = int(carry.step)
     eta = f"{steps_left * (wall - since[0]) / (step - since[1]):7.1f} s" if step > since[1] and since[0] > 0 \
         else ("      0 s" if steps_left == 0 else "      ? s")  # the first chunk's rate includes the compilation
