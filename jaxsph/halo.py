@@ -37,7 +37,10 @@ partitioner, which all-gathers the whole gathered array.  Here
    contact only); the bond gathers never do.
 
 Not supported here: an updated reference configuration (as in
-:mod:`jaxsph.parallel`), ensembles.
+:mod:`jaxsph.parallel`).  A ``vmap`` of :func:`advance` (an ensemble of
+initial states or parameters) runs through the same ``shard_map``
+(``tests/test_parallel.py``); :mod:`jaxsph.ensemble`'s driver does not use
+it yet.
 
 Layers: the collectives a shard's step calls (the halo exchange, ``gsum``,
 ``global_errors``, ``contact_forces``) live below the step in

@@ -60,7 +60,7 @@ def panov1d_f32():
 SHARED_RUNS = {"test_taylor": "coarse", "test_coupling": "coupled_run", "test_mock_holt": "no_damage",
                "test_fracture": "spall1d", "test_output_xdmf": "panov_dir", "test_damage_switches": "stretched",
                "test_calibration_fit": "hard_025", "test_parallel": ("sharded", "panov_2d"), "test_ensemble": "ens",
-               "test_multilevel": "tiny_3d"}
+               "test_multilevel": "tiny_3d", "test_multiprocess": "runs"}
 
 # Work units (an xdist group, else a test id) that start first, longest first
 # (CI time, issue #10): xdist deals the units out in collection order (its
@@ -78,6 +78,7 @@ LONG_FIRST = (
     "tests/test_notebooks.py::test_notebook_executes[03_calibrate_spall.ipynb]",
     "test_mock_holt::no_damage",
     "test_parallel::sharded",
+    "test_multiprocess::runs",
     "test_fracture::spall1d",
     "test_coupling::coupled_run",
     "test_multilevel::tiny_3d",

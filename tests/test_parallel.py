@@ -85,6 +85,21 @@ low = halo._advance.lower(halo.placed(s.carry, s.sharding.mesh, npad), s.params,
                           halo.local_static(s.static, plan), 1, 1, s.sharding.mesh, npad)
 counts, shapes = bench.collectives(low.lowered.compile().as_text())
 out["hlo"] = {"counts": dict(counts), "all_gather": dict(shapes), "npad": npad, "halo_rows": plan.halo_rows}
+# a vmap (an ensemble of two initial velocities) through the explicit-halo scan against each unsharded run
+import equinox as eqx
+import jax.numpy as jnp
+from jaxsph.time import scan
+sim = api.build(api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "damage.model", "none"))
+s = parallel.shard(sim, 2)
+def scaled(c, a):
+    return eqx.tree_at(lambda t: t.state.v, c, c.state.v * a)
+def sharded(a):
+    return halo.advance(scaled(s.carry, a), s.params, s.static, 10, 15, plan=s.sharding.halo, mesh=s.sharding.mesh,
+                        npad=s.static.n, gauges_only=True)[1]
+a = jnp.asarray([0.9, 1.1])
+gb = jax.vmap(sharded)(a)
+out["vmap"] = [rel(scan.advance(scaled(sim.carry, a[i]), sim.params, sim.geom, sim.static, 10, 15,
+                                gauges_only=True)[1], gb[i]) for i in range(2)]
 print("RESULT " + json.dumps(out))
 """
 
@@ -136,6 +151,14 @@ def test_explicit_halo_compiles_without_full_all_gather(sharded):
     assert h["halo_rows"] == 2 and h["counts"].get("collective-permute", 0) > 0, h
     for shape in h["all_gather"]:
         assert str(h["npad"]) not in shape and shape.split("[")[1].startswith("2,"), h
+
+
+def test_vmap_through_the_sharded_scan(sharded):
+    """An ensemble (``vmap`` over two initial velocities, 0.9 and 1.1 of
+    the flyer's) through the explicit-halo scan on 2 devices: each member
+    equals its own unsharded run within 1e-12 of its peak gauge (measured
+    3.2e-16), as the no-damage sharded run does."""
+    assert len(sharded["vmap"]) == 2 and max(sharded["vmap"]) < 1e-12, sharded["vmap"]
 
 
 @pytest.fixture(scope="module")
