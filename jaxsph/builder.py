@@ -497,7 +497,11 @@ def _initial_energy_pressure(eos, one):
 
 
 def _cell_capacity(se, skin, dim):
-    # particles per cell of size r_search (at most ceil(r/ℓ)^d on the lattice),
-    # twice for compression and a hash collision; the driver doubles it on overflow
+    # particles per hash bucket of cells of size r_search: at most c = ceil(r/ℓ)^d on the lattice, twice that where
+    # two cells' hashes collide (measured: 12 in 3-D overflowed on the throughput block), and at least c + 8 for
+    # compression in 1-D/2-D; the driver doubles it on overflow (and re-runs the chunk: the same list as with a
+    # larger capacity).  Every rebuild scans 3^d buckets of this many slots per particle, so it sets the
+    # rebuild's cost (3-D: 16, was 24 = 2c + 8)
     r_search = (1.0 + skin) * se.max()
-    return 2 * int(math.ceil(r_search / se.min())) ** dim + 8
+    c = int(math.ceil(r_search / se.min())) ** dim
+    return max(2 * c, c + 8)

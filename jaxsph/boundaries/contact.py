@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 __all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values", "contact_weights", "contact_needed",
-           "contact_search_radius"]
+           "contact_possible", "contact_search_radius"]
 
 
 class Contact(eqx.Module):
@@ -142,6 +142,15 @@ def contact_needed(active, D, geom):
     bond is damaged (its pair's potential at full weight is then needed by
     :func:`jaxsph.time.step.contact_activation` even before its weight is above 0)."""
     return jnp.any(active > 0) | jnp.any(geom.mask & (D > 0))
+
+
+def contact_possible(clist, D, geom):
+    """:func:`contact_needed` of :func:`contact_weights` without the weights:
+    some listed pair shares no bond (``slot < 0``) or some bond is damaged
+    (the weights of the bonded pairs are their bond's ``D`` or broken flag,
+    both zero while ``D = 0``).  The step skips the weights, the pair loop
+    and the activation when this is False (one undamaged body)."""
+    return jnp.any(clist.valid & (clist.slot < 0)) | jnp.any(geom.mask & (D > 0))
 
 
 def contact_search_radius(geom, static):

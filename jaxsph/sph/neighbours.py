@@ -81,7 +81,13 @@ def _rows(x_ext, rows, cells, order, hs, nbr, mask, r_search, capacity, cell_cap
     cand = order[posc].reshape(nr, -1)
     ok = in_bucket.reshape(nr, -1)
     i = rows
-    r = jnp.linalg.norm(x_ext[cand] - x_ext[rows][:, None, :], axis=-1)
+    # the distance from one coordinate at a time, each read in hash order at the bucket positions (the
+    # same values as x_ext[cand]): XLA's CPU gather of [n, M·cap, d] rows was 8-15x slower than d
+    # scalar gathers (10,648-particle block: 105-118 ms against 7-13 ms, half of the rebuild)
+    pc = posc.reshape(nr, -1)
+    xr = x_ext[rows]
+    d2 = sum((x_ext[order, a][pc] - xr[:, a][:, None]) ** 2 for a in range(d))
+    r = jnp.sqrt(d2)
     ok = ok & (cand != i[:, None]) & (r < r_search)
     idx, valid, count = _compact(cand, ok, capacity, i)
     # bond slot joining (i, idx) or -1
@@ -110,18 +116,20 @@ def _scan_buckets(keys_sorted, qkeys, cell_capacity, n_total):
 
 
 def _compact(cand, ok, capacity, pad):
-    """Valid candidates to the front by a prefix sum and a scatter (O(M); a
-    sort of the candidates dominated rebuilds): ``(idx, valid, count)``;
-    padding entries hold ``pad [n]``."""
-    nr = cand.shape[0]
-    count = ok.sum(axis=1)
-    pos = jnp.cumsum(ok, axis=1) - 1
-    col = jnp.where(ok & (pos < capacity), pos, capacity)  # column `capacity` is a dump
-    ri = jnp.broadcast_to(jnp.arange(nr)[:, None], col.shape)
-    idx = jnp.broadcast_to(pad[:, None], (nr, capacity + 1)).at[ri, col].set(cand)[:, :capacity]
-    valid = jnp.zeros((nr, capacity + 1), bool).at[ri, col].set(ok)[:, :capacity]
-    idx = jnp.where(valid, idx, pad[:, None])
-    return idx, valid, count
+    """Valid candidates to the front, in their order: ``(idx, valid,
+    count)``; padding entries hold ``pad [n]``.  Column ``c`` of a row
+    holds the candidate at which the running count of valid ones first
+    reaches ``c + 1`` (a binary search per column of the prefix sum).  A
+    scatter of every candidate to its column gave the same lists at twice
+    the cost (10,648-particle block: 140 against 60-80 ms; a sort of the
+    candidates was slower still)."""
+    m = cand.shape[1]
+    pos = jnp.cumsum(ok, axis=1)
+    count = pos[:, -1]
+    col = jax.vmap(lambda p: jnp.searchsorted(p, jnp.arange(1, capacity + 1, dtype=p.dtype), side="left"))(pos)
+    valid = col < m
+    idx = jnp.take_along_axis(cand, jnp.minimum(col, m - 1), axis=1)
+    return jnp.where(valid, idx, pad[:, None]), valid, count
 
 
 def _list_counts(count, bucket_over, capacity, prev):

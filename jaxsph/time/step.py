@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from ..boundaries import contact as _contact
-from ..boundaries.contact import contact_needed, contact_search_radius, contact_weights
+from ..boundaries.contact import contact_possible, contact_search_radius, contact_weights
 from ..boundaries.walls import wall_force
 from ..collectives import contact_forces as _halo_contact_forces
 from ..collectives import global_errors, gsum
@@ -112,6 +112,8 @@ class Forces(NamedTuple):
     # wb - force_weight; None where the force weight is wb): not applied, its work is booked
     # (softening_work)
     softened: jax.Array | None = None
+    # particle contact computed at n (contact_possible; None: not decided here, one shard's contact)
+    contact_on: jax.Array | None = None
 
 
 def forces(st, bw, clist, params, geom, static):
@@ -139,14 +141,14 @@ def forces(st, bw, clist, params, geom, static):
     f_spring = jnp.zeros_like(x)
     f_damp = jnp.zeros_like(x)
     pe = jnp.zeros((), st.u.dtype)
-    active = pair_pe = None
+    active = pair_pe = contact_on = None
     if static.contact and halo_of(geom) is not None:  # one shard (jaxsph.halo)
         fs, fd, pe_c, clist, active, pair_pe = _halo_contact_forces(st, bw, clist, params, geom, static, x)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     elif static.contact:
         clist = _rebuilt_contact_list(xe, clist, geom, static)
-        active = contact_weights(clist, bw.broken, st.D, geom, params)
-        fs, fd, pe_c, pair_pe = _contact_forces(st, xe, clist, active, params, geom, dim)
+        contact_on = contact_possible(clist, st.D, geom)
+        fs, fd, pe_c, active, pair_pe = _contact_forces(st, bw, xe, clist, contact_on, params, geom, dim)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     fs, fd, pe_w = wall_force(x, st.v, geom, params.contact, dim)
     f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + gsum(pe_w, static)
@@ -154,24 +156,28 @@ def forces(st, bw, clist, params, geom, static):
     K_s, G, rho0 = _material_moduli(params, static, st, J, body_material(geom))
     f_hg = jnp.zeros_like(x) if params.hourglass is None else _hourglass(st, bw, params, geom, x, xe, K_s, G)
     total = fint + f_spring + f_damp + f_hg
-    return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0, active, pair_pe, f_soft), clist
+    return Forces(total, f_damp, f_hg, pe, J, x, xe, K_s, G, rho0, active, pair_pe, f_soft, contact_on), clist
 
 
-def _contact_forces(st, xe, clist, active, params, geom, dim):
-    """Particle contact (theory §6) where some listed pair is active or some
-    bond is damaged; exactly zero force and potential otherwise (every
-    listed pair held by an intact bond, as in one undamaged body), without
-    the pair loop.  Returns ``(f_spring, f_damp, pe, e [N, C])`` (``e``:
-    ``contact_force(..., pair_energy=True)``, zero when skipped)."""
+def _contact_forces(st, bw, xe, clist, contact_on, params, geom, dim):
+    """Particle contact (theory §6) where some listed pair shares no bond or
+    some bond is damaged (``contact_on``, :func:`contact_possible`); exactly
+    zero force and potential otherwise (every listed pair held by an intact
+    bond, as in one undamaged body), without the weights or the pair loop.
+    Returns ``(f_spring, f_damp, pe, active [N, C], e [N, C])`` (``active``
+    the pairs' weights, ``e``: ``contact_force(..., pair_energy=True)``; both
+    zero when skipped)."""
     def on(_):
+        active = contact_weights(clist, bw.broken, st.D, geom, params)
         rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
-        return _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
-                                      params.damage.smooth_width, rest=rest, pair_energy=True)
+        out = _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
+                                     params.damage.smooth_width, rest=rest, pair_energy=True)
+        return out[:3] + (active, out[3])
 
     def off(_):
-        z = jnp.zeros_like(st.u)
-        return z, z, jnp.zeros((), st.u.dtype), jnp.zeros(clist.idx.shape, st.u.dtype)
-    return lax.cond(contact_needed(active, st.D, geom), on, off, None)
+        z, zc = jnp.zeros_like(st.u), jnp.zeros(clist.idx.shape, st.u.dtype)
+        return z, z, jnp.zeros((), st.u.dtype), zc, zc
+    return lax.cond(contact_on, on, off, None)
 
 
 def _rebuilt_contact_list(xe, clist, geom, static):
@@ -396,12 +402,18 @@ def contact_activation(f: Forces, clist, D, l_touch, l_touch_new, geom, params, 
     (its ``e``, taken with the spacing as rest length, is not its potential)."""
     if f.pair_pe is None:
         return jnp.zeros((), f.pe.dtype)
-    w_new = contact_weights(clist, broken(D, geom.mask), D, geom, params)
-    e = f.pair_pe
-    if params.contact.rest_at_damage:
-        fresh = jnp.isfinite(l_touch_new) & ~jnp.isfinite(l_touch)
-        e = jnp.where(_contact.pair_bond_values(clist, fresh, False), 0.0, e)
-    return gsum(jnp.sum((w_new - f.active) * e), static)
+
+    def on(_):
+        w_new = contact_weights(clist, broken(D, geom.mask), D, geom, params)
+        e = f.pair_pe
+        if params.contact.rest_at_damage:
+            fresh = jnp.isfinite(l_touch_new) & ~jnp.isfinite(l_touch)
+            e = jnp.where(_contact.pair_bond_values(clist, fresh, False), 0.0, e)
+        return gsum(jnp.sum((w_new - f.active) * e), static)
+    if f.contact_on is None:  # one shard's contact (jaxsph.halo): its own test
+        return on(None)
+    # contact skipped at n: every pair's e is 0, and so is the activation
+    return lax.cond(f.contact_on, on, lambda _: jnp.zeros((), f.pe.dtype), None)
 
 
 # ---- helpers ------------------------------------------------------------------
