@@ -153,6 +153,7 @@ def run_one(n_target: int, dtype_name: str, steps: int, seed: int = 0, damage: s
         "carry_MB": _tree_bytes(c2) / 1e6, "geom_MB": _tree_bytes(sim.geom) / 1e6,
         "rss_build_MB": rss_build, "peak_rss_MB": _rss_mb(),
         "contact_overflow": bool(c2.clist.overflow),
+        "rebuilds": int(c2.clist.n_builds) - int(c1.clist.n_builds),  # contact-list builds in the timed call
         "errors": bool(int(err.cfl_step) >= 0 or int(err.nan_step) >= 0),
         "max_v_cm_us": float(jnp.max(jnp.abs(c2.state.v))),
         "backend": jax.default_backend(),

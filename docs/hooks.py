@@ -238,6 +238,16 @@ def _memory_per_particle(data):
     return "".join(out)
 
 
+def _contact_cost(data):
+    """``benchmarks/contact_cost.py`` output: the block with contact on and off."""
+    head = ["N", "dtype", "timed steps", "s/step off", "s/step on", "rebuilds", "on / off rate", "bucket slots",
+            "peak RSS off / on MB"]
+    rows = [[r["N"], r["dtype"], r["steps"], f"{r['s_per_step_off']:.4f}", f"{r['s_per_step_on']:.4f}", r["rebuilds"],
+             f"**{r['ratio']:.2f}**", r["cell_capacity"], f"{r['peak_rss_MB_off']:.0f} / {r['peak_rss_MB_on']:.0f}"]
+            for r in data["rows"]]
+    return _table(head, rows, ["---:", "---"] + ["---:"] * 7) + f"\n\n({data['machine']})"
+
+
 def render_table(rel):
     path = ROOT / rel
     if path.is_dir():
@@ -248,6 +258,8 @@ def render_table(rel):
     data = json.loads(path.read_text())
     if isinstance(data, list):
         body = _peer(data)
+    elif data.get("benchmark") == "contact_cost":
+        body = _contact_cost(data)
     elif "rows" in data:
         body = _scaling(data)
     elif "linearised_bias" in data:

@@ -22,7 +22,7 @@ def _build(x, n, nbr, mask, r, capacity, cell_capacity, block):
         neighbours.ROW_BLOCK = old
 
 
-@pytest.mark.parametrize("dim,block", [(2, 97), (3, 128)])
+@pytest.mark.parametrize("dim,block", [(2, 97), (3, 200)])
 def test_blocked_rebuild_is_the_one_piece_list(dim, block):
     rng = np.random.default_rng(20 + dim)
     n = 500
@@ -33,7 +33,8 @@ def test_blocked_rebuild_is_the_one_piece_list(dim, block):
     r = 0.15
     one = _build(x, n, jnp.asarray(nbr), jnp.asarray(mask), r, 64, 32, 10**9)
     blk = _build(x, n, jnp.asarray(nbr), jnp.asarray(mask), r, 64, 32, block)
-    assert n % block != 0  # the last block is padded
+    nb = -(-n // block)
+    assert n % -(-n // nb) != 0  # equal blocks (6 x 84 and 3 x 167 rows): the last one is padded
     for k in ("idx", "valid", "slot", "overflow", "max_count", "n_builds", "x_build"):
         a, b = np.asarray(getattr(one, k)), np.asarray(getattr(blk, k))
         assert a.dtype == b.dtype and np.array_equal(a, b), k

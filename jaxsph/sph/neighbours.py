@@ -174,17 +174,19 @@ ROW_BLOCK = 8192
 
 
 def _rows_blocked(x_ext, n_real, cells, order, hs, nbr, mask, r_search, capacity, cell_capacity, table_size):
-    """:func:`_rows` for rows ``0..n_real-1`` in blocks of :data:`ROW_BLOCK`
-    under ``lax.map`` (each row depends on its own data only: the same list).
-    The last block is padded with copies of the last row, dropped after."""
+    """:func:`_rows` for rows ``0..n_real-1`` in equal blocks of at most
+    :data:`ROW_BLOCK` rows under ``lax.map`` (each row depends on its own
+    data only: the same list).  The last block is padded with copies of the
+    last row, dropped after."""
     nb = -(-n_real // ROW_BLOCK)
-    rows = jnp.minimum(jnp.arange(nb * ROW_BLOCK), n_real - 1).reshape(nb, ROW_BLOCK)
+    size = -(-n_real // nb)  # equal blocks of at most ROW_BLOCK rows (10,648 rows: 2 x 5324, not 2 x 8192)
+    rows = jnp.minimum(jnp.arange(nb * size), n_real - 1).reshape(nb, size)
 
     def block(r):
         return _rows(x_ext, r, cells, order, hs, nbr[r], mask[r], r_search, capacity, cell_capacity, table_size)
 
     idx, valid, slot, count, over = jax.lax.map(block, rows)
-    flat = lambda a: a.reshape((nb * ROW_BLOCK,) + a.shape[2:])[:n_real]  # noqa: E731
+    flat = lambda a: a.reshape((nb * size,) + a.shape[2:])[:n_real]  # noqa: E731
     return flat(idx), flat(valid), flat(slot), flat(count), jnp.any(over)
 
 
