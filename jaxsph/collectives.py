@@ -119,16 +119,21 @@ def contact_forces(st, bw, clist, params, geom, static, x):
     """One shard's particle contact (theory §6; module docstring, 4): the list
     rebuilt from the all-gathered positions when a particle has moved half
     the skin (the same decision on every shard), the force of each own row
-    over its listed partners.  Returns ``(f_spring, f_damp, pe, clist,
+    over its listed partners.  Positions and velocities are all-gathered
+    only in a step that rebuilds the list or computes the force (some pair
+    can touch, on some shard).  Returns ``(f_spring, f_damp, pe, clist,
     active, e)`` (``pe`` summed over shards; ``active`` and ``e`` [R, C] as
     ``time.step.forces`` keeps them: the weights and each pair's potential at
     full weight, for ``time.step.contact_activation``)."""
     h, R = geom.halo, static.n
-    xge = _global_ext(lax.all_gather(x, h.axis, tiled=True), h, offset=True)
-    vge = _global_ext(lax.all_gather(st.v, h.axis, tiled=True), h)
     r_s, skin = contact_search_radius(SimpleNamespace(spacing=h.spacing_g), static)
 
+    def gathered():  # positions and velocities of every particle and ghost: only where the list or the force needs them
+        return (_global_ext(lax.all_gather(x, h.axis, tiled=True), h, offset=True),
+                _global_ext(lax.all_gather(st.v, h.axis, tiled=True), h))
+
     def rebuild(c):
+        xge = gathered()[0]
         cells, order, hs = _nb._buckets(xge, r_s, static.hash_size)
         rows = jnp.arange(R)
         out = _nb._rows(xge, rows + h.row0.astype(rows.dtype), cells, order, hs, h.nbr_g, geom.mask,
@@ -136,15 +141,20 @@ def contact_forces(st, bw, clist, params, geom, static, x):
         new = _nb._finish(xge, *out, c.idx.shape[1], c)
         over = lax.pmax(new.overflow.astype(jnp.int32), h.axis) > 0
         return eqx.tree_at(lambda t: (t.overflow, t.max_count), new, (over, lax.pmax(new.max_count, h.axis)))
-    clist = lax.cond(_nb.needs_rebuild(xge, clist, skin), rebuild, lambda c: c, clist)
+    # the skin check on the own rows, combined over the shards (a ghost moves as its source does): no
+    # all-gather in a step that neither rebuilds the list nor has a pair that can touch
+    moved = jnp.max(jnp.sum((x - lax.dynamic_slice_in_dim(clist.x_build, h.row0, R)) ** 2, axis=-1),
+                    initial=0.0) > (0.5 * skin) ** 2
+    clist = lax.cond(lax.pmax(moved.astype(jnp.int32), h.axis) > 0, rebuild, lambda c: c, clist)
     active = contact_weights(clist, bw.broken, st.D, geom, params)
     # the contact view [own R; global Ne]: own rows first, partners at R + global index
     cl = eqx.tree_at(lambda c: c.idx, clist, clist.idx + R)
-    xc, vc = jnp.concatenate([x, xge]), jnp.concatenate([st.v, vge])
     cg = SimpleNamespace(**{f: jnp.concatenate([getattr(geom, f)[:R], getattr(h, f + "_g")])
                             for f in ("spacing", "K_c", "rho_c", "c_c")})
 
     def on(_):
+        xge, vge = gathered()
+        xc, vc = jnp.concatenate([x, xge]), jnp.concatenate([st.v, vge])
         rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
         return _contact.contact_force(xc, vc, cl, active, cg, params.contact, static.dim, params.damage.smooth_width,
                                       rest=rest, pair_energy=True)
@@ -152,8 +162,8 @@ def contact_forces(st, bw, clist, params, geom, static, x):
     def off(_):
         z = jnp.zeros_like(st.u)
         return z, z, jnp.zeros((), st.u.dtype), jnp.zeros(clist.idx.shape, st.u.dtype)
-    # the same decision on every shard (the pair loop holds no collective, but
-    # the unsharded step's condition is global too)
+    # the same decision on every shard (the pair loop's all-gather is a collective, and the unsharded
+    # step's condition is global too)
     go = lax.pmax(contact_needed(active, st.D, geom).astype(jnp.int32), h.axis) > 0
     fs, fd, pe, pair_pe = lax.cond(go, on, off, None)
     return fs, fd, lax.psum(pe, h.axis), clist, active, pair_pe

@@ -32,9 +32,12 @@ partitioner, which all-gathers the whole gathered array.  Here
 4. **Contact** (theory §6): the list rows stay with their particles; the
    candidates *and* the contact force read all-gathered positions and
    velocities (:func:`~jaxsph.collectives.contact_forces`): contact pairs
-   are not fixed at set-up, so no static halo covers them.  With particle contact on, the
-   step therefore still all-gathers ``x`` and ``v`` once per step (for the
-   contact only); the bond gathers never do.
+   are not fixed at set-up, so no static halo covers them.  With particle
+   contact on, the step therefore all-gathers ``x`` and ``v`` in the steps
+   that rebuild the list (a particle moved half the skin; the check is on
+   the own rows, combined by ``pmax``) or in which some pair can touch
+   (inside those branches only: one undamaged body gathers nothing between
+   rebuilds, ``tests/test_parallel.py``); the bond gathers never do.
 
 Not supported here: an updated reference configuration (as in
 :mod:`jaxsph.parallel`).  A ``vmap`` of :func:`advance` (an ensemble of

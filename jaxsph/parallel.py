@@ -37,7 +37,8 @@ devices=k)``, CLI ``--devices k``):
    (``contact="replicated"``, GSPMD only).  The list is *built* from the
    gathered positions (a hashed cell search over all particles); with
    explicit halos the contact force reads all-gathered positions and
-   velocities too (contact pairs are not known at set-up).
+   velocities too (contact pairs are not known at set-up), in the steps
+   where some pair can touch.
 
 Results equal the unsharded run to round-off: the per-particle sums run over
 the same bond slots in the same order; only global reductions (energies,

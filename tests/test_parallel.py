@@ -85,6 +85,28 @@ low = halo._advance.lower(halo.placed(s.carry, s.sharding.mesh, npad), s.params,
                           halo.local_static(s.static, plan), 1, 1, s.sharding.mesh, npad)
 counts, shapes = bench.collectives(low.lowered.compile().as_text())
 out["hlo"] = {"counts": dict(counts), "all_gather": dict(shapes), "npad": npad, "halo_rows": plan.halo_rows}
+# with particle contact on: where the compiled step all-gathers particle rows (only inside the
+# conditionals of the list rebuild and the pair loop: a step with neither gathers nothing)
+import re
+cfg = api.set_config(api.config_for("panov", dim=1, sph__spacing="0.2 mm"), "damage.model", "none")
+s = parallel.shard(api.build(cfg), 2, halos="explicit")
+plan, npad = s.sharding.halo, s.static.n
+low = halo._advance.lower(halo.placed(s.carry, s.sharding.mesh, npad), s.params, plan.geom,
+                          halo.local_static(s.static, plan), 1, 1, s.sharding.mesh, npad)
+comps, cur, branches = {}, None, set()
+for line in low.lowered.compile().as_text().splitlines():
+    m = re.match(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$", line)
+    if m:
+        cur = m.group(1)
+        comps[cur] = []
+    elif cur is not None:
+        comps[cur].append(line)
+        for b in re.findall(r"branch_computations=\{([^}]*)\}", line):
+            branches.update(x.strip().lstrip("%") for x in b.split(","))
+rows = {c: [re.search(r"= (\S+) all-gather", l).group(1) for l in body if " all-gather(" in l]
+        for c, body in comps.items()}
+out["contact_gathers"] = {"npad": npad, "in_branches": sorted(g for c, gs in rows.items() if c in branches for g in gs),
+                          "outside": sorted(g for c, gs in rows.items() if c not in branches for g in gs)}
 # a vmap (an ensemble of two initial velocities) through the explicit-halo scan against each unsharded run
 import equinox as eqx
 import jax.numpy as jnp
@@ -151,6 +173,18 @@ def test_explicit_halo_compiles_without_full_all_gather(sharded):
     assert h["halo_rows"] == 2 and h["counts"].get("collective-permute", 0) > 0, h
     for shape in h["all_gather"]:
         assert str(h["npad"]) not in shape and shape.split("[")[1].startswith("2,"), h
+
+
+def test_contact_gathers_particles_only_where_it_needs_them(sharded):
+    """Explicit halos with particle contact on (Panov 1-D, 2 shards): the
+    all-gathers of particle rows (x, v: [136, 1]) sit only in the branches
+    of the list rebuild and of the pair loop (taken when a particle has
+    moved half the skin, or some pair can touch); outside them the step
+    gathers only the check rows ([2, 7], [2, 2])."""
+    g = sharded["contact_gathers"]
+    npad = str(g["npad"])
+    assert len(g["in_branches"]) >= 3 and all(f"[{npad}," in x for x in g["in_branches"]), g
+    assert g["outside"] and not any(npad in x for x in g["outside"]), g
 
 
 def test_vmap_through_the_sharded_scan(sharded):
