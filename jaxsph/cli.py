@@ -358,7 +358,7 @@ def main(argv=None):
 
         return fit_spall.main(list(argv[1:]), prog="jaxsph fit")
     args = _parser().parse_args(argv)
-    if getattr(args, "processes", None):
+    if getattr(args, "processes", None) is not None:
         return _launch(args, argv)
     if os.environ.get("JAXSPH_COORDINATOR"):  # one process of several (before JAX's backend starts)
         from .parallel import initialize
