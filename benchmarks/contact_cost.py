@@ -2,7 +2,7 @@
 
 The throughput block of ``benchmarks/throughput.py`` (a deforming 3-D copper
 block, no damage) with particle contact on and off, each configuration in a
-fresh subprocess (:func:`throughput.run_one`), timed over ``--steps`` steps
+fresh subprocess (``throughput.py --one``), timed over ``--steps`` steps
 after the compilation.  With contact on, a step whose contact list holds
 only pairs joined by intact bonds skips the weights and the pair loop
 (``jaxsph.boundaries.contact.contact_possible``); what is left is the check
@@ -30,25 +30,19 @@ import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-MARK = "@@CONTACT@@ "
-
-CHILD = r"""
-import json, sys
-sys.path.insert(0, {here!r})
-import throughput
-n, dtype, steps, contact = {n}, {dtype!r}, {steps}, {contact}
-row = throughput.run_one(n, dtype, steps, contact=contact)
-print({mark!r} + json.dumps(row))
-"""
+sys.path.insert(0, HERE)
+import throughput  # noqa: E402
 
 
 def one(n, dtype, steps, contact, timeout):
-    code = CHILD.format(here=HERE, n=n, dtype=dtype, steps=steps, contact=contact, mark=MARK)
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
-    lines = [ln for ln in p.stdout.splitlines() if ln.startswith(MARK)]
+    """One configuration through ``throughput.py --one`` (its own process, so its peak RSS is its own)."""
+    cmd = [sys.executable, os.path.join(HERE, "throughput.py"), "--one", str(n), dtype, "--steps", str(steps),
+           "--contact", "on" if contact else "off"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith(throughput.MARK)]
     if p.returncode or not lines:
         raise RuntimeError(f"N={n} {dtype} contact={contact}: {p.stderr[-2000:]}")
-    return json.loads(lines[-1][len(MARK):])
+    return json.loads(lines[-1][len(throughput.MARK):])
 
 
 def main(argv=None):

@@ -20,7 +20,7 @@ from jax import lax
 from jax.experimental import multihost_utils
 
 from .boundaries import contact as _contact
-from .boundaries.contact import contact_needed, contact_search_radius, contact_weights
+from .boundaries.contact import contact_possible, contact_search_radius, contact_weights
 from .sph import neighbours as _nb
 
 __all__ = ["AXIS", "Halo", "gsum", "global_errors", "contact_forces", "to_host"]
@@ -146,24 +146,25 @@ def contact_forces(st, bw, clist, params, geom, static, x):
     moved = jnp.max(jnp.sum((x - lax.dynamic_slice_in_dim(clist.x_build, h.row0, R)) ** 2, axis=-1),
                     initial=0.0) > (0.5 * skin) ** 2
     clist = lax.cond(lax.pmax(moved.astype(jnp.int32), h.axis) > 0, rebuild, lambda c: c, clist)
-    active = contact_weights(clist, bw.broken, st.D, geom, params)
     # the contact view [own R; global Ne]: own rows first, partners at R + global index
     cl = eqx.tree_at(lambda c: c.idx, clist, clist.idx + R)
     cg = SimpleNamespace(**{f: jnp.concatenate([getattr(geom, f)[:R], getattr(h, f + "_g")])
                             for f in ("spacing", "K_c", "rho_c", "c_c")})
 
     def on(_):
+        active = contact_weights(clist, bw.broken, st.D, geom, params)
         xge, vge = gathered()
         xc, vc = jnp.concatenate([x, xge]), jnp.concatenate([st.v, vge])
         rest = _contact.pair_bond_values(clist, st.l_touch, jnp.inf) if params.contact.rest_at_damage else None
-        return _contact.contact_force(xc, vc, cl, active, cg, params.contact, static.dim, params.damage.smooth_width,
-                                      rest=rest, pair_energy=True)
+        out = _contact.contact_force(xc, vc, cl, active, cg, params.contact, static.dim, params.damage.smooth_width,
+                                     rest=rest, pair_energy=True)
+        return out[:3] + (active, out[3])
 
     def off(_):
-        z = jnp.zeros_like(st.u)
-        return z, z, jnp.zeros((), st.u.dtype), jnp.zeros(clist.idx.shape, st.u.dtype)
+        z, zc = jnp.zeros_like(st.u), jnp.zeros(clist.idx.shape, st.u.dtype)
+        return z, z, jnp.zeros((), st.u.dtype), zc, zc
     # the same decision on every shard (the pair loop's all-gather is a collective, and the unsharded
     # step's condition is global too)
-    go = lax.pmax(contact_needed(active, st.D, geom).astype(jnp.int32), h.axis) > 0
-    fs, fd, pe, pair_pe = lax.cond(go, on, off, None)
-    return fs, fd, lax.psum(pe, h.axis), clist, active, pair_pe
+    go = lax.pmax(contact_possible(clist, st.D, geom).astype(jnp.int32), h.axis) > 0
+    fs, fd, pe, active, pair_pe = lax.cond(go, on, off, None)
+    return fs, fd, lax.psum(pe, h.axis), clist, active, pair_pe, go

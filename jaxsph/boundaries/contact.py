@@ -30,7 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-__all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values", "contact_weights", "contact_needed",
+__all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values", "contact_weights",
            "contact_possible", "contact_search_radius"]
 
 
@@ -137,19 +137,15 @@ def contact_weights(clist, br, D, geom, params):
     return active_pairs(clist, br | ~geom.mask, D if params.damage.contact_damage else None)
 
 
-def contact_needed(active, D, geom):
-    """Whether the contact pass must run: some listed pair has weight, or some
-    bond is damaged (its pair's potential at full weight is then needed by
-    :func:`jaxsph.time.step.contact_activation` even before its weight is above 0)."""
-    return jnp.any(active > 0) | jnp.any(geom.mask & (D > 0))
-
-
 def contact_possible(clist, D, geom):
-    """:func:`contact_needed` of :func:`contact_weights` without the weights:
-    some listed pair shares no bond (``slot < 0``) or some bond is damaged
-    (the weights of the bonded pairs are their bond's ``D`` or broken flag,
-    both zero while ``D = 0``).  The step skips the weights, the pair loop
-    and the activation when this is False (one undamaged body)."""
+    """Whether the contact pass must run: some listed pair shares no bond
+    (``slot < 0``, weight 1) or some bond is damaged (the weights of the
+    bonded pairs are their bond's ``D`` or broken flag, both zero while
+    ``D = 0``; a damaged pair's potential at full weight is needed by
+    :func:`jaxsph.time.step.contact_activation` even before its weight is
+    above 0).  Decided without computing the weights: the step skips the
+    weights, the pair loop and the activation when this is False (one
+    undamaged body)."""
     return jnp.any(clist.valid & (clist.slot < 0)) | jnp.any(geom.mask & (D > 0))
 
 

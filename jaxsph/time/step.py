@@ -112,7 +112,7 @@ class Forces(NamedTuple):
     # wb - force_weight; None where the force weight is wb): not applied, its work is booked
     # (softening_work)
     softened: jax.Array | None = None
-    # particle contact computed at n (contact_possible; None: not decided here, one shard's contact)
+    # particle contact computed at n (contact_possible; None without particle contact)
     contact_on: jax.Array | None = None
 
 
@@ -143,7 +143,7 @@ def forces(st, bw, clist, params, geom, static):
     pe = jnp.zeros((), st.u.dtype)
     active = pair_pe = contact_on = None
     if static.contact and halo_of(geom) is not None:  # one shard (jaxsph.halo)
-        fs, fd, pe_c, clist, active, pair_pe = _halo_contact_forces(st, bw, clist, params, geom, static, x)
+        fs, fd, pe_c, clist, active, pair_pe, contact_on = _halo_contact_forces(st, bw, clist, params, geom, static, x)
         f_spring, f_damp, pe = f_spring + fs, f_damp + fd, pe + pe_c
     elif static.contact:
         clist = _rebuilt_contact_list(xe, clist, geom, static)
@@ -410,8 +410,6 @@ def contact_activation(f: Forces, clist, D, l_touch, l_touch_new, geom, params, 
             fresh = jnp.isfinite(l_touch_new) & ~jnp.isfinite(l_touch)
             e = jnp.where(_contact.pair_bond_values(clist, fresh, False), 0.0, e)
         return gsum(jnp.sum((w_new - f.active) * e), static)
-    if f.contact_on is None:  # one shard's contact (jaxsph.halo): its own test
-        return on(None)
     # contact skipped at n: every pair's e is 0, and so is the activation
     return lax.cond(f.contact_on, on, lambda _: jnp.zeros((), f.pe.dtype), None)
 
