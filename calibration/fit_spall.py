@@ -344,14 +344,24 @@ def _first_order_correction(problem, ref, full, fd_step):
     return (delta, jnp.asarray(G_ref) - G_fit, u_star), float(jnp.sqrt(jnp.mean(delta**2)))
 
 
-def _reference_lm(problem, ref, th, max_iter, fd_step, log):
+def _reference_lm(problem, ref, th, max_iter, fd_step, log, prev=None):
     """Levenberg–Marquardt on the *hard reference's* residuals, in
-    u = (log Σ, log D_crit, t_shift): each evaluation is one vmapped batch
-    (the point and Σ, D_crit × e^{±fd_step}), which gives the residuals and
+    u = (log Σ, log D_crit, t_shift): each evaluation is one batch
+    (the point and Σ, D_crit × e^{±fd_step}; threads, :class:`HardReference`), which gives the residuals and
     their central-difference Jacobian in log Σ, log D_crit together; the
     t_shift column is exact (the slope of the interpolated reference trace,
     forward mode).  A rejected step costs one batch; an accepted one's batch
-    is the next iteration's Jacobian.  Returns ``(theta, info)``."""
+    is the next iteration's Jacobian.
+
+    Settled when every parameter's step is under a tenth of its error bar
+    as the fit will report it: the statistical error, and, given ``prev``
+    (the previous reference's estimate), in quadrature the distance to it
+    (the discretisation term, :func:`discretisation_spread`).  A tenth of
+    the statistical error alone is below the hard model's roughness at
+    0.0125 mm: measured on the shipped twin, the steps there fell by about
+    half per iteration (15, 9.5, 5, 2.6, 1.3, 0.68, 0.34, 0.26 standard
+    errors) while the discretisation term was 1.2 / 8 / 40 standard errors
+    (Σ / D_crit / t_shift).  Returns ``(theta, info)``."""
     names, corr_names = problem.names, problem.corr_names
     t_grid = np.asarray(problem.model.time)
     t = np.asarray(problem.t_meas, float)
@@ -409,8 +419,13 @@ def _reference_lm(problem, ref, th, max_iter, fd_step, log):
             lam *= 10.0
         se = np.sqrt(np.clip(np.diag(np.linalg.pinv(A)), 0.0, None) * cost * len(r) / max(len(r) - len(names), 1))
         sigmas = {n: float(abs(du[k]) / se[k]) if se[k] > 0 else float("inf") for k, n in enumerate(names)}
+        # the error bar the fit reports, in u: statistical ⊕ the distance to the previous reference's estimate
+        disc = np.zeros(len(names)) if prev is None else np.asarray(
+            [abs(th[n] - prev[n]) if n == "t_shift" else abs(math.log(th[n] / prev[n])) for n in names])
+        bar = np.sqrt(se**2 + disc**2)
+        steps = {n: float(abs(du[k]) / bar[k]) if bar[k] > 0 else float("inf") for k, n in enumerate(names)}
         hist.append({"iteration": it, "loss": cost, **th, "lambda": lam, "accepted": accepted,
-                     "step_stderr": sigmas})
+                     "step_stderr": sigmas, "step_error_bar": steps})
         if not accepted:
             settled = True  # no step lowers the cost: a minimum to the hard model's roughness
             break
@@ -419,8 +434,9 @@ def _reference_lm(problem, ref, th, max_iter, fd_step, log):
         th, r, J, cost = th_new, r_new, J_new, c_new
         lam = max(lam / 3.0, 1e-7)
         log(f"  reference {ref.spacing_mm:g} mm, iteration {it}: " + " ".join(f"{n}={th[n]:.5g}" for n in names)
-            + f"  cost {cost:.4g} GPa², step {max(sigmas.values()):.2g} standard errors")
-        if max(sigmas.values()) < 0.1 or rel < 1e-5:
+            + f"  cost {cost:.4g} GPa², step {max(sigmas.values()):.2g} standard errors"
+            + ("" if prev is None else f", {max(steps.values()):.2g} of the error bar"))
+        if max(steps.values()) < 0.1 or rel < 1e-5:
             settled = True
             break
     return th, {"history": hist, "settled": settled, "cost_GPa2": cost, "J": J, "r": r, "last_step": last_step}
@@ -436,10 +452,11 @@ def fit_corrected(problem: Fit, init: dict, references, *, max_outer: int = 8, i
     each reference in turn (coarse to fine, e.g. 0.025 then 0.0125 mm),
     Levenberg–Marquardt on the reference's own residuals
     (:func:`_reference_lm`, ``max_outer`` iterations at most): every
-    evaluation is one vmapped batch of five hard runs (the point and Σ,
-    D_crit × e^{±fd_step}), costing little more than one run; it stops when
-    a step is under a tenth of the statistical error or no step lowers the
-    cost.  Last, the first-order correction at the estimate
+    evaluation is one batch of five hard runs (the point and Σ,
+    D_crit × e^{±fd_step}) on one thread per CPU; it stops when
+    a step is under a tenth of the error bar (the statistical error, and
+    from the second reference on the change from the previous reference's
+    estimate) or no step lowers the cost.  Last, the first-order correction at the estimate
     (:func:`_first_order_correction`) makes the cheap model equal to the
     reference there in value and derivatives, so that
     :func:`uncertainty`, the plots, the landscape and a posterior
@@ -461,9 +478,10 @@ def fit_corrected(problem: Fit, init: dict, references, *, max_outer: int = 8, i
         + f"  ({res['iterations']} LM iterations)")
     levels = [{"spacing_mm": None, "theta": dict(th), "outer": [], "settled": True, "reference_runs": 0,
                "reference_wall_s": 0.0}]
-    info = None
+    info, prev = None, None
     for ref in references:
-        th, info = _reference_lm(problem, ref, th, max_outer, fd_step, log)
+        th, info = _reference_lm(problem, ref, th, max_outer, fd_step, log, prev=prev)
+        prev = dict(th)
         levels.append({"spacing_mm": ref.spacing_mm, "theta": dict(th), "outer": info["history"],
                        "settled": info["settled"], "last_step": info["last_step"], "reference_runs": ref.n_runs,
                        "reference_wall_s": round(ref.wall_s, 2)})

@@ -25,7 +25,9 @@ the two models' sensitivities).  :class:`HardReference` is ``y_ref``.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -45,20 +47,28 @@ class HardReference:
 
     Built on :class:`calibration.model.SpallModel` with ``smooth=False``:
     the parameter-independent run to ``t_split`` once, then one pure
-    ``lax.scan``, so :meth:`traces` runs several parameter sets in one
-    ``vmap``-ed program (the 1-D step is overhead-bound: three runs cost
-    little more than one) and no run after the first compiles.  The
+    ``lax.scan``, compiled once; :meth:`traces` runs several parameter sets
+    as separate calls of that program on ``workers`` threads (default: one
+    per CPU; JAX releases the GIL while a program runs).  Not one
+    ``vmap``-ed program: measured on 2 cores (Panov 1-D, four parameter
+    sets to 9.5 µs), the vmapped batch took 24.5 s at 0.025 mm and 79 s at
+    0.0125 mm, two threads 9.5 s and 46–64 s, and the vmapped traces
+    differed from the single runs by up to 1.5e-7 / 3.3e-3 GPa (the
+    batched reductions reorder; the hard model amplifies round-off after
+    the spall), while each threaded run is bitwise the single run.  The
     driver's hard run (``api.simulate``) is the same computation; the test
     suite checks the two traces agree."""
 
-    def __init__(self, cfg, spacing_mm: float, t_end: float, gauge: str = "pmma_3", t_split: float = 3.5):
+    def __init__(self, cfg, spacing_mm: float, t_end: float, gauge: str = "pmma_3", t_split: float = 3.5,
+                 workers: int | None = None):
         cfg = api.set_config(cfg, "sph.spacing", f"{spacing_mm!r} mm")
         self.model = SpallModel(cfg, t_split=t_split, t_end=t_end, gauge=gauge, checkpoint=False, smooth=False)
         self.spacing_mm = float(spacing_mm)
         self.gauge = gauge
         self.n_runs = 0
         self.wall_s = 0.0
-        self._batch = None
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._one = None
 
     def traces(self, thetas, t_grid) -> np.ndarray:
         """``[len(thetas), len(t_grid)]``: the hard traces (GPa) at each
@@ -67,20 +77,23 @@ class HardReference:
         t_grid = np.asarray(t_grid, float)
         if t_grid[-1] > m.time[-1] + 1e-9:
             raise ValueError(f"reference run ends at {m.time[-1]:.4g} us, before the grid's {t_grid[-1]:.4g} us")
-        if self._batch is None:
-            def one(s, d):
-                y, over = m.trace_and_overflow({"spall_strength": s, "d_crit": d})
-                return y, over
-
-            self._batch = jax.jit(jax.vmap(one))
-        s = jnp.asarray([float(th["spall_strength"]) for th in thetas])
-        d = jnp.asarray([float(th["d_crit"]) for th in thetas])
         t0 = time.perf_counter()
-        y, over = self._batch(s, d)
-        y = np.asarray(y)
+        if self._one is None:
+            self._one = jax.jit(lambda s, d: m.trace_and_overflow({"spall_strength": s, "d_crit": d}))
+
+        def run(th):
+            y, over = self._one(jnp.asarray(float(th["spall_strength"])), jnp.asarray(float(th["d_crit"])))
+            return np.asarray(y), bool(np.asarray(over))
+
+        first = []
+        if self.n_runs == 0:  # compile on this thread, once, before the pool shares the program
+            first, thetas = [run(thetas[0])], list(thetas[1:])
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            out = first + list(pool.map(run, thetas))
         self.wall_s += time.perf_counter() - t0
-        self.n_runs += len(thetas)
-        m.check_overflow(over)
+        self.n_runs += len(out)
+        m.check_overflow(np.asarray([o for _, o in out]))
+        y = [yy for yy, _ in out]
         return np.stack([np.interp(t_grid, m.time, yy) for yy in y])
 
     def trace(self, theta: dict, t_grid) -> np.ndarray:

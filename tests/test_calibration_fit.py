@@ -228,10 +228,11 @@ def test_first_order_correction_makes_the_model_the_reference(coarse_model):
 
 
 def test_hard_reference_is_the_drivers_hard_run():
-    """The defect correction's reference (the hard model as one vmapped
-    scan after the pre-run) is the ordinary driver's hard run: the same
-    trace to round-off (measured 2e-13 GPa at 0.1 mm), and a batch gives
-    each member the trace of its own parameters."""
+    """The defect correction's reference (the hard model as one compiled
+    scan after the pre-run, a batch run on threads) is the ordinary
+    driver's hard run: the same trace to round-off (measured 2e-13 GPa at
+    0.1 mm), and a batch gives each member the trace of its own parameters
+    (a repeated member bitwise the same)."""
     from calibration.reference import HardReference
 
     cfg = fit_spall._model_config(1, 0.2)
