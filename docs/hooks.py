@@ -168,7 +168,8 @@ def _coverage(data):
         for n, v in summ.items():
             unit = "%" if v["bias_unit"] == "relative" else "µs"
             f = 100.0 if unit == "%" else 1.0
-            out.append([name, n, f"{f * v['mean_bias']:+.2f} {unit}", f"{f * v['rms_error']:.2f} {unit}",
+            nd = 2 if unit == "%" else 4
+            out.append([name, n, f"{f * v['mean_bias']:+.{nd}f} {unit}", f"{f * v['rms_error']:.{nd}f} {unit}",
                         f"{v['coverage_stat']:.2f}", f"{v['coverage_total']:.2f}", v["n"]])
     head = ["set", "parameter", "mean bias", "RMS error", "95 % coverage (statistical)",
             "95 % coverage (with discretisation)", "fits"]
