@@ -67,7 +67,8 @@ class HardReference:
         self.gauge = gauge
         self.n_runs = 0
         self.wall_s = 0.0
-        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        self.workers = max(1, int(workers or cpus or 1))  # the CPUs this process may use, not the host's
         self._one = None
 
     def traces(self, thetas, t_grid) -> np.ndarray:
@@ -78,15 +79,14 @@ class HardReference:
         if t_grid[-1] > m.time[-1] + 1e-9:
             raise ValueError(f"reference run ends at {m.time[-1]:.4g} us, before the grid's {t_grid[-1]:.4g} us")
         t0 = time.perf_counter()
-        if self._one is None:
-            self._one = jax.jit(lambda s, d: m.trace_and_overflow({"spall_strength": s, "d_crit": d}))
 
         def run(th):
             y, over = self._one(jnp.asarray(float(th["spall_strength"])), jnp.asarray(float(th["d_crit"])))
             return np.asarray(y), bool(np.asarray(over))
 
         first = []
-        if self.n_runs == 0:  # compile on this thread, once, before the pool shares the program
+        if self._one is None:  # compile on this thread, once, before the pool shares the program
+            self._one = jax.jit(lambda s, d: m.trace_and_overflow({"spall_strength": s, "d_crit": d}))
             first, thetas = [run(thetas[0])], list(thetas[1:])
         with ThreadPoolExecutor(max_workers=self.workers) as pool:
             out = first + list(pool.map(run, thetas))
