@@ -215,7 +215,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     f = lambda a: _device(a, dtype)  # noqa: E731
     params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
                     contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
-    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage.history_names)
+    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage)
     clist = clist_job.result()
     cap = int(clist.idx.shape[1])
     static = dataclasses.replace(static, contact_capacity=cap)
@@ -453,7 +453,12 @@ def _gauge_arrays(gauges):
     return gidx, gw
 
 
-def _initial_state(bodies, slices, materials, n, dim, K, dtype, damage_history=()):
+def _initial_state(bodies, slices, materials, n, dim, K, dtype, damage):
+    """The state at t = 0; the per-bond history has width ``K`` (the bond
+    slots), or 0 for a model that keeps none (``damage.bond_history``:
+    :func:`jaxsph.damage.base.bond_values`)."""
+    damage_history = damage.history_names
+    K = K if damage.bond_history else 0
     v0 = np.zeros((n, dim))
     for b, (a_, b_, _) in zip(bodies, slices):
         if len(b.velocity):

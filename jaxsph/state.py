@@ -177,6 +177,8 @@ class State(eqx.Module):
     eps_p: jax.Array  # [N] equivalent plastic strain
     F: jax.Array  # [N, d, d] deformation gradient
     d: jax.Array  # [N, d, d] rate of deformation at the last half step
+    # the per-bond history: [N, K], or [N, 0] for a fracture model that keeps none (NoDamage; read
+    # through jaxsph.damage.base.bond_values, which gives the [N, K] view)
     D: jax.Array  # [N, K] bond damage
     flag: jax.Array  # [N, K] damage initiation flag
     S: jax.Array  # [N, K] accumulated Cochran–Banner opening length (cm)

@@ -58,8 +58,9 @@ for dmg, ks in (("none", ((2, "explicit"), (4, "explicit"), (2, "gspmd"))), ("bo
         d = {"gauges": max(rel(r0.gauges[g], r.gauges[g]) for g in r0.gauges), "energy": rel(r0.energy, r.energy),
              "n": int(r.sim.static.n), "broken0": int(np.sum(np.asarray(r0.sim.state.D) >= 1)),
              "broken": int(np.sum(np.asarray(r.sim.state.D) >= 1))}
-        for f in ("u", "v", "s", "p", "E", "D"):
+        for f in ("u", "v", "s", "p", "E") + (("D",) if dmg != "none" else ()):  # (no damage: D is [N, 0])
             d[f] = rel(getattr(r0.sim.state, f), getattr(r.sim.state, f))
+        d["D_width"] = [int(r0.sim.state.D.shape[1]), int(r.sim.state.D.shape[1])]
         out[f"{dmg}_{k}_{halos}"] = d
 # a CFL violation: the explicit path's shards agree on the first one and report it as the unsharded run does
 # (the Panov order: at t = 0 the ratios of a body tie exactly and argmax takes the first row in either order)
@@ -149,6 +150,7 @@ def test_sharded_equals_unsharded_no_damage(sharded, case):
     assert d["gauges"] < 1e-12 and d["energy"] < 1e-12, d
     for f in ("u", "v", "s", "p", "E"):
         assert d[f] < 1e-10, (f, d)
+    assert d["D_width"] == [0, 0]  # no bond history carried without a damage model, sharded or not
 
 
 @pytest.mark.parametrize("halos", ["explicit", "gspmd"])

@@ -149,7 +149,8 @@ def contact_possible(clist, D, geom):
     above 0).  Decided without computing the weights: the step skips the
     weights, the pair loop and the activation when this is False (one
     undamaged body)."""
-    return jnp.any(clist.valid & (clist.slot < 0)) | jnp.any(geom.mask & (D > 0))
+    unbonded = jnp.any(clist.valid & (clist.slot < 0))
+    return unbonded if D.shape[1] == 0 else unbonded | jnp.any(geom.mask & (D > 0))  # (width 0: no damage model)
 
 
 def contact_search_radius(geom, static):

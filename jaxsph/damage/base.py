@@ -23,8 +23,33 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["AbstractDamage", "NoDamage", "BondWeights", "broken", "particle_damage", "lost_particles"]
+__all__ = ["AbstractDamage", "NoDamage", "BondWeights", "broken", "particle_damage", "lost_particles", "bond_values",
+           "BOND_HISTORY_FILL"]
+
+# the per-bond history of :class:`jaxsph.state.State` and each field's value while no bond has
+# taken damage (a model that keeps no history carries them with width 0: :func:`bond_values`)
+BOND_HISTORY_FILL = {"D": 0.0, "flag": 0.0, "S": 0.0, "t_break": float("inf"), "l_touch": float("inf")}
+
+
+def bond_values(a, mask, name: str):
+    """A per-bond history field of the state (``name``: ``D``, ``flag``,
+    ``S``, ``t_break``, ``l_touch``) as ``[N, K]``, the shape of ``mask``.
+
+    A fracture model that never changes them (:class:`NoDamage`,
+    :attr:`AbstractDamage.bond_history` False) gets them with width 0,
+    ``[N, 0]`` (five ``[N, K]`` arrays per carry: 3.2 kB per particle in
+    float64 at K = 80); their ``[N, K]`` view is then the undamaged value
+    everywhere (:data:`BOND_HISTORY_FILL`), a broadcast that holds no
+    memory (numpy outside ``jit``, so the host side compiles nothing)."""
+    if a.shape[1] == mask.shape[1]:
+        return a
+    if a.shape[1] != 0:
+        raise ValueError(f"bond field {name} has {a.shape[1]} slots, the bond table {mask.shape[1]}")
+    if isinstance(a, jax.core.Tracer) or isinstance(mask, jax.core.Tracer):
+        return jnp.broadcast_to(jnp.asarray(BOND_HISTORY_FILL[name], a.dtype), mask.shape)
+    return np.broadcast_to(np.asarray(BOND_HISTORY_FILL[name], a.dtype), mask.shape)
 
 
 def broken(D, mask):
@@ -35,7 +60,7 @@ def broken(D, mask):
 def particle_damage(D, mask):
     """Per-particle damage: fraction of a particle's bonds that are broken ``[N]``."""
     nb = jnp.maximum(jnp.sum(mask, axis=1), 1)
-    return jnp.sum(broken(D, mask), axis=1) / nb
+    return jnp.sum(broken(bond_values(D, mask, "D"), mask), axis=1) / nb
 
 
 def lost_particles(broken_bonds, mask):
@@ -92,6 +117,13 @@ class AbstractDamage(eqx.Module):
         return {}
 
     @property
+    def bond_history(self) -> bool:
+        """Whether the model evolves the per-bond history (``D``, ``flag``,
+        ``S``, ``t_break``, ``l_touch``); one that does not gets it with
+        width 0 (:func:`bond_values`)."""
+        return True
+
+    @property
     @abc.abstractmethod
     def contact_damage(self) -> bool:
         """Whether a damaged bond already gives its pair contact weight ``D``."""
@@ -103,11 +135,17 @@ class AbstractDamage(eqx.Module):
 
 
 class NoDamage(AbstractDamage):
-    """Bonds never change: the reference correction for every step."""
+    """Bonds never change: the reference correction for every step.  It
+    keeps no per-bond history (``bond_history`` False: the state's ``D``,
+    ``flag``, ``S``, ``t_break``, ``l_touch`` are ``[N, 0]``)."""
 
     def bond_weights(self, state, geom, static) -> BondWeights:
-        br = broken(state.D, geom.mask)
+        br = broken(bond_values(state.D, geom.mask, "D"), geom.mask)
         return BondWeights(geom.mask.astype(state.u.dtype), geom.L0, geom.gt0, br, lost_particles(br, geom.mask))
+
+    @property
+    def bond_history(self) -> bool:
+        return False
 
     def force_weight(self, bw, D):
         return bw.wb

@@ -12,6 +12,8 @@ import dataclasses
 
 import numpy as np
 
+from .base import bond_values
+
 __all__ = ["Fragments", "find_fragments", "mott_curve"]
 
 
@@ -42,7 +44,7 @@ def find_fragments(nbr, mask, D, ghost_src, mass, v, n_real=None) -> Fragments:
 
     nbr = np.asarray(nbr)
     n = nbr.shape[0] if n_real is None else n_real
-    intact = np.asarray(mask) & (np.asarray(D) < 1.0)
+    intact = np.asarray(mask) & (bond_values(np.asarray(D), np.asarray(mask), "D") < 1.0)
     src = np.concatenate([np.arange(n), np.asarray(ghost_src, int)])
     i, k = np.nonzero(intact)
     j = src[nbr[i, k]]
@@ -81,7 +83,7 @@ def first_break_plane(sim, body: str = "target", axis: int = 0, window_us: float
     position (the mid-point lies inside the body)."""
     st = sim.carry.state
     g = sim.geom
-    tb = np.asarray(st.t_break)
+    tb = bond_values(np.asarray(st.t_break), np.asarray(g.mask), "t_break")
     sl = [(a, z) for name, a, z in sim.body_ranges() if name == body]
     if not sl:
         raise ValueError(f"no body {body!r}; bodies: {', '.join(name for name, _, _ in sim.body_ranges())}")

@@ -25,6 +25,7 @@ import numpy as np
 
 from .gauges import gauge_units
 from .summary import damage_model_name, has_damage
+from ..damage.base import bond_values
 from ..files import save_figure
 
 __all__ = ["plot_run", "plot_gauges", "plot_damage", "plot_fragments", "plot_profile", "gauge_label", "free_time",
@@ -82,7 +83,8 @@ def particle_damage_np(D, mask):
     outside ``jit`` the JAX version compiles a program per op."""
     import jax
 
-    D, mask = np.asarray(D), np.asarray(mask)
+    mask = np.asarray(mask)
+    D = bond_values(np.asarray(D), mask, "D")
     fd, idt = jax.dtypes.canonicalize_dtype(np.float64), jax.dtypes.canonicalize_dtype(np.int64)
     nb = np.maximum(np.sum(mask, axis=1, dtype=idt), 1)
     return np.sum(mask & (D >= 1.0), axis=1, dtype=idt).astype(fd) / nb.astype(fd)
@@ -146,7 +148,7 @@ def free_time(sim, particles):
     cross = mask & inside[:, None] & ~inside[nbr]
     if inside.all() or not cross.any():
         return None, None
-    return float(np.max(np.asarray(st.t_break)[:n][cross])), int(inside.sum())
+    return float(np.max(bond_values(np.asarray(st.t_break), np.asarray(g.mask), "t_break")[:n][cross])), int(inside.sum())
 
 
 def plot_damage(out_dir, sim):

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._version import __version__
 from .gauges import gauge_units
+from ..damage.base import bond_values
 from ..files import atomic_write
 
 
@@ -108,7 +109,8 @@ def damage_summary(sim, fr):
            "fragment_masses_listed": int(min(fr.n, MAX_FRAGMENTS_LISTED)),
            "mean_fragment_mass": float(mass.mean()),
            "mean_piece_mass": float(mass[pieces].mean()) if pieces.any() else None,
-           "n_broken_bonds": int(np.sum((np.asarray(st.D) >= 1.0) & np.asarray(sim.geom.mask)) // 2)}
+           "n_broken_bonds": int(np.sum((bond_values(np.asarray(st.D), np.asarray(sim.geom.mask), "D") >= 1.0)
+                                 & np.asarray(sim.geom.mask)) // 2)}
     body = sim.spall_body
     if body is not None:
         x, t = first_break_plane(sim, body)

@@ -51,6 +51,7 @@ def make_writable_dir(out: str) -> None:
 __all__ = ["RunWriter", "ENERGY_COLUMNS"]
 
 from ..time.scan import ENERGY_COLUMNS, total_energy  # noqa: E402
+from ..damage.base import bond_values  # noqa: E402
 from ..files import atomic_write
 # energy unit (result.h5 and energy.csv): Mbar·cm³ (per cm² in 1-D, per cm in
 # 2-D); 1 Mbar·cm³ = 1e5 J, so 1 Mbar·cm³/cm² = 1 GJ/m² and 1 Mbar·cm³/cm = 10 MJ/m
@@ -325,7 +326,7 @@ class RunWriter:
             fields.append((name, np.asarray(values[name]) * sc, unit))
         fields.append(("stress", _stress_tensor(sig_dd, sig_out, sim) * 100.0, "GPa"))
         mask = np.asarray(sim.geom.mask)[:n]
-        D = np.asarray(st.D)[:n]
+        D = bond_values(np.asarray(st.D), np.asarray(sim.geom.mask), "D")[:n]
         fields.append(("damage_mean", np.where(mask, D, 0.0).sum(1) / np.maximum(mask.sum(1), 1), "1"))
         fr = find_fragments(sim.geom.nbr, sim.geom.mask, st.D, sim.geom.ghost_src, sim.geom.mass, st.v, n_real=n)
         fields.append(("fragment", fr.labels.astype(np.int32), "index"))

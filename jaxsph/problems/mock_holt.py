@@ -316,7 +316,10 @@ class Ring:
 
     def bonds(self, D):
         """A bond array ``[n, K]`` of the run, on the ring's bonds."""
-        return np.tile(np.asarray(D), (self.copies, 1))
+        D = np.asarray(D)
+        if D.shape[1] == 0:  # a model that keeps no bond history (damage.base.bond_values): nothing broke
+            return np.zeros(self.mask.shape, D.dtype)
+        return np.tile(D, (self.copies, 1))
 
     def closed(self, D) -> bool:
         return ring_closed(self.X, self.nbr, self.mask, self.bonds(D))

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..collectives import to_host
+from ..damage.base import bond_values
 from .checks import NAN_FIELDS
 from ..sph import rereference as _rr
 from .loop import SimulationError, chunk_capacity, chunk_plan, first_failed_step, grown, run_chunks
@@ -279,7 +280,8 @@ def chunk_line(sim, carry, rec, wall, steps_left, since=(0.0, 0)) -> str:
         tot = float(total_energy(e[-1]))
         err = f"{(tot - e0) / e0:+.2e}" if e0 else f"{tot - e0:+.2e}"
     # counted on the host (op by op, each count compiled its own small programs)
-    broken = int(np.count_nonzero((to_host(st.D) >= 1.0) & to_host(sim.geom.mask))) // 2
+    mask = to_host(sim.geom.mask)
+    broken = int(np.count_nonzero((bond_values(to_host(st.D), mask, "D") >= 1.0) & mask)) // 2
     contact = int(np.count_nonzero(to_host(carry.clist.valid)))
     step = int(carry.step)
     eta = f"{steps_left * (wall - since[0]) / (step - since[1]):7.1f} s" if step > since[1] and since[0] > 0 \
