@@ -215,7 +215,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     f = lambda a: _device(a, dtype)  # noqa: E731
     params = Params(materials=_cast(tuple(materials), dtype), dt=f(dt), q1=f(numerics.q1), q2=f(numerics.q2),
                     contact=_cast(contact, dtype), damage=_cast(damage, dtype), hourglass=_cast(hourglass, dtype))
-    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage)
+    state, v0 = _initial_state(bodies, slices, materials, n, dim, K, dtype, damage, contact.rest_at_damage)
     clist = clist_job.result()
     cap = int(clist.idx.shape[1])
     static = dataclasses.replace(static, contact_capacity=cap)
@@ -453,12 +453,14 @@ def _gauge_arrays(gauges):
     return gidx, gw
 
 
-def _initial_state(bodies, slices, materials, n, dim, K, dtype, damage):
+def _initial_state(bodies, slices, materials, n, dim, K, dtype, damage, rest_at_damage=False):
     """The state at t = 0; the per-bond history has width ``K`` (the bond
     slots), or 0 for a model that keeps none (``damage.bond_history``:
-    :func:`jaxsph.damage.base.bond_values`)."""
+    :func:`jaxsph.damage.base.bond_values`); ``l_touch`` only where contact
+    reads it (``contact.rest_length = at-damage``)."""
     damage_history = damage.history_names
     K = K if damage.bond_history else 0
+    K_touch = K if rest_at_damage else 0
     v0 = np.zeros((n, dim))
     for b, (a_, b_, _) in zip(bodies, slices):
         if len(b.velocity):
@@ -486,7 +488,7 @@ def _initial_state(bodies, slices, materials, n, dim, K, dtype, damage):
     state = State(
         t=z, u=zeros(n, dim), v=f(v0), s=zeros(n, dim, dim), p=f(p0), q=zeros(n), E=f(E0), eps_p=zeros(n),
         F=f(np.broadcast_to(np.eye(dim), (n, dim, dim))), d=zeros(n, dim, dim), D=zeros(n, K), flag=zeros(n, K),
-        S=zeros(n, K), t_break=infs(n, K), l_touch=infs(n, K),
+        S=zeros(n, K), t_break=infs(n, K), l_touch=infs(n, K_touch),
         ledger=Ledger(z, z, z, z), history={k: f(v) for k, v in history.items()},
     )
     return state, v0

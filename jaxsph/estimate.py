@@ -10,7 +10,8 @@ speeds, and from those the memory and the run time:
   builder's ``K`` is the largest row);
 - **arrays** (carry + geometry, measured on small builds, ``s`` = 1 in
   float64, 1/2 in float32): ``s · [(93 + 32 d) · N · K + (150 + 80 d²) · N
-  + 64 · N_ghost]`` bytes;
+  + 64 · N_ghost]`` bytes, 40 bytes less per slot without a damage model
+  (its per-bond history has width 0);
 - **peak memory** of the process = ``0.9 GB + s' · B · (N + N_ghost) · K``
   with ``B = 400`` bytes per slot without bond damage and ``1000`` with it,
   ``s' = 1`` (float64) or ``0.55`` (float32): set-up and XLA's step
@@ -377,8 +378,10 @@ def estimate(problem: str, res: dict) -> Estimate:
                           "the bodies (see `jaxsph show " + problem + "` for their sizes)")
     K = bond_slots(dim, support)
     s = 0.5 if res["run.dtype"] == "float32" else 1.0
-    arrays = s * ((93 + 32 * dim) * n * K + (150 + 80 * dim**2) * n + 64 * ng)
-    per_slot = _PEAK_PER_SLOT_INTACT if res.get("damage.model", "none") == "none" else _PEAK_PER_SLOT
+    intact = res.get("damage.model", "none") == "none"
+    # without a damage model the five per-bond history arrays have width 0 (damage.base.bond_values)
+    arrays = s * ((93 + 32 * dim - (40 if intact else 0)) * n * K + (150 + 80 * dim**2) * n + 64 * ng)
+    per_slot = _PEAK_PER_SLOT_INTACT if intact else _PEAK_PER_SLOT
     peak = _BASE_BYTES + (_FLOAT32_PEAK if s < 1 else 1.0) * per_slot * (n + ng) * K
     dt = _time_step(problem, res, spacing, mats)
     if dt and not res["run.t_end"] / dt <= MAX_STEPS:

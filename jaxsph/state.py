@@ -183,7 +183,8 @@ class State(eqx.Module):
     flag: jax.Array  # [N, K] damage initiation flag
     S: jax.Array  # [N, K] accumulated Cochran–Banner opening length (cm)
     t_break: jax.Array  # [N, K] time the bond broke (µs; +inf while it holds)
-    l_touch: jax.Array  # [N, K] bond length when it first took damage (cm; +inf before; contact.rest_length)
+    l_touch: jax.Array  # [N, K] bond length when it first took damage (cm; +inf before; [N, 0] unless
+    # contact.rest_length = at-damage, the one reader)
     ledger: Ledger
     history: dict = eqx.field(default_factory=dict)  # name -> [N], per-material history a model declares
 

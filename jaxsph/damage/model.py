@@ -165,7 +165,9 @@ class BondDamage(AbstractDamage):
         # both copies of a bond end the step equal (max over the pair)
         pair = lambda a: jnp.maximum(a, partner_values(a, geom)) * fm  # noqa: E731
         D = pair(D)
-        l_touch = jnp.where((D > 0) & ~jnp.isfinite(st.l_touch) & mask, l, st.l_touch)
+        l_touch = st.l_touch  # (width 0 unless contact reads it: contact.rest_length = at-damage)
+        if l_touch.shape[1]:
+            l_touch = jnp.where((D > 0) & ~jnp.isfinite(l_touch) & mask, l, l_touch)
         return D, pair(flag), pair(S), l_touch
 
     def _bond_fields(self, st, geom, static, dt, xij, l, J):

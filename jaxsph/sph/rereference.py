@@ -110,10 +110,10 @@ def rereference(sim, carry):
     )
     L0 = _tl.correction_matrix(geom, geom.mask.astype(dtype), static.correction)
     geom = dataclasses.replace(geom, L0=L0, gt0=_tl.corrected_gradient(geom, L0))
-    Kh = K if st.D.shape[1] else 0  # the per-bond history's width (0: the model keeps none)
+    Kh, Kt = (K if st.D.shape[1] else 0), (K if st.l_touch.shape[1] else 0)  # the widths (0: not kept)
     zK = jnp.zeros((n, Kh), dtype)
     state = dataclasses.replace(st, D=zK, flag=zK, S=zK, t_break=jnp.full((n, Kh), jnp.inf, dtype),
-                                l_touch=jnp.full((n, Kh), jnp.inf, dtype))
+                                l_touch=jnp.full((n, Kt), jnp.inf, dtype))
     static = dataclasses.replace(static, n_ghost=ghosts.n,
                                  hash_size=1 << max(4, int(math.ceil(math.log2(8 * (n + ghosts.n))))))
     clist = initial_contact_list(state, geom, static, capacity=static.contact_capacity)
