@@ -22,10 +22,12 @@ import ctypes
 import ctypes.util
 import os
 
-__all__ = ["keep_heap"]
+__all__ = ["keep_heap", "release_setup_memory"]
 
-_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_MAX = -1, -2, -4
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD, _M_MMAP_MAX = -1, -2, -3, -4
 _done = False
+_setup = False
+SETUP_MMAP_THRESHOLD = 1 << 20  # bytes: set-up blocks above this are mapped, and unmapped when freed
 
 
 def keep_heap() -> bool:
@@ -44,3 +46,34 @@ def keep_heap() -> bool:
     ok &= mallopt(_M_TOP_PAD, 64 << 20) == 1  # grow the heap in 64 MB steps
     _done = bool(ok)
     return _done
+
+
+def _mallopt():
+    if os.environ.get("JAXSPH_MALLOC", "") == "system":
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return libc.mallopt
+    except (OSError, AttributeError):  # not glibc
+        return None
+
+
+def release_setup_memory() -> bool:
+    """Before a set-up (``builder.assemble``), while no run has set
+    :func:`keep_heap`: serve blocks over :data:`SETUP_MMAP_THRESHOLD` by
+    ``mmap``, so the set-up's large host temporaries (the bond search, the
+    bond geometry's numpy copies, the contact list's candidates) go back to
+    the system when freed.  glibc otherwise raises its mmap threshold to the
+    largest block freed so far, and later blocks of that size come from a
+    heap that does not shrink: the set-up's peak then stays in the
+    process's RSS (measured, 97,336-particle block in float64: set-up peak
+    2086 MB against 1771 MB with the fixed threshold).  Once per process; a
+    no-op after :func:`keep_heap` (a run's steps then reuse the heap),
+    off glibc, or with ``JAXSPH_MALLOC=system``.  Returns whether it is in
+    force."""
+    global _setup
+    if _setup or _done:
+        return _setup
+    mallopt = _mallopt()
+    _setup = bool(mallopt is not None and mallopt(_M_MMAP_THRESHOLD, SETUP_MMAP_THRESHOLD) == 1)
+    return _setup

@@ -25,6 +25,7 @@ from .boundaries.contact import Contact
 from .config import ConfigError
 from .damage.base import AbstractDamage, NoDamage
 from .materials.point import MaterialPoint
+from .allocator import release_setup_memory
 from .precision import require_float64, setup_jit
 from .solvers import tlsph as _tl
 from .sph import bonds as _bonds
@@ -169,6 +170,7 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     ``dtype`` enables JAX's float64 (:func:`jaxsph.precision.require_float64`)."""
     if jnp.dtype(dtype) == jnp.float64:  # never build a float64 simulation silently in float32
         require_float64("builder.assemble(dtype=float64)")
+    release_setup_memory()  # the set-up's large host temporaries go back to the system when freed
     contact = Contact(stiffness=1.0, q1=1.5, q2=0.06) if contact is None else contact
     damage.check(dim)
     kern = make_kernel(numerics.kernel, dim)
@@ -206,10 +208,11 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
 
     bond = _bonds.bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
                                  strength_scatter, scatter_seed, jnp.dtype(dtype))
-    geom = _geometry(table, bond, ghosts, dim, dtype, X=X, mass=mass, spacing=se, V0=V0, K_c=K_c, rho_c=rho_c,
-                     c_c=c_c, body=body, velocity_bcs=velocity_bcs, walls=walls, gauges=gauges)
     K, n_bonds = table.K, int(table.mask.sum())
-    del table, bond  # the numpy copies (set-up memory: the geometry holds them now)
+    host = {**{k: getattr(table, k) for k in ("nbr", "mask", "partner_row", "partner_slot", "dX")}, **bond}
+    del table, bond  # the numpy copies live in `host` alone: _geometry frees each once it is on the device
+    geom = _geometry(host, ghosts, dim, dtype, X=X, mass=mass, spacing=se, V0=V0, K_c=K_c, rho_c=rho_c,
+                     c_c=c_c, body=body, velocity_bcs=velocity_bcs, walls=walls, gauges=gauges)
     # reference correction (used as is while no bond can break)
     geom = dataclasses.replace(geom, **_reference_correction(geom, numerics.correction, dtype))
     f = lambda a: _device(a, dtype)  # noqa: E731
@@ -227,25 +230,33 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
                       bodies=list(bodies), meta=meta, initial_energy=e0)
 
 
-def _geometry(table, bond, ghosts, dim, dtype, *, X, mass, spacing, V0, K_c, rho_c, c_c, body, velocity_bcs, walls,
+def _geometry(host, ghosts, dim, dtype, *, X, mass, spacing, V0, K_c, rho_c, c_c, body, velocity_bcs, walls,
               gauges):
     """The :class:`Geometry` on the device: host-side conversion, then one
     transfer per array (``jnp.asarray(a, dtype)`` would compile a convert per
-    shape)."""
+    shape).  ``host``: the bond table's and the bond geometry's numpy arrays,
+    emptied as they are transferred, so that each host copy is freed once
+    its device copy exists (set-up peak: the device geometry plus one host
+    array, not plus all of them).  ``L0`` and ``gt0`` are placeholders
+    (:func:`_reference_correction` makes them)."""
     n = len(X)
     f = lambda a: _device(a, dtype)  # noqa: E731
     i32 = lambda a: _device(a, np.int32)  # noqa: E731
     bc_mask, bc_value, wp, wn = _boundary_arrays(n, dim, velocity_bcs, walls)
     gidx, gw = _gauge_arrays(gauges)
     sign_e = np.concatenate([np.ones((n, dim)), ghosts.sign])
+    nbr = host.pop("nbr")
+    bonds = {"nbr_sign": jax.device_put(sign_e.astype(np.int8)[nbr]), "nbr": i32(nbr)}
+    del nbr
+    bonds.update(mask=jax.device_put(host.pop("mask")), partner_row=i32(host.pop("partner_row")),
+                 partner_slot=i32(host.pop("partner_slot")), dX=f(host.pop("dX")))
+    for k in list(host):
+        bonds[k] = jax.device_put(host.pop(k))
     return Geometry(
         X=f(X), mass=f(mass), spacing=f(spacing), V0=f(V0), K_c=f(K_c), rho_c=f(rho_c), c_c=f(c_c),
         body_e=i32(np.concatenate([body, body[ghosts.src]])),
-        ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset),
-        nbr=i32(table.nbr), mask=jax.device_put(table.mask), partner_row=i32(table.partner_row),
-        partner_slot=i32(table.partner_slot), nbr_sign=jax.device_put(sign_e.astype(np.int8)[table.nbr]),
-        dX=f(table.dX), **{k: jax.device_put(v) for k, v in bond.items()},
-        L0=_device(np.zeros((n, dim, dim), dtype), dtype), gt0=_device(np.zeros((n, table.K, dim), dtype), dtype),
+        ghost_src=i32(ghosts.src), ghost_sign=f(ghosts.sign), ghost_offset=f(ghosts.offset), **bonds,
+        L0=_device(np.zeros((0, dim, dim), dtype), dtype), gt0=_device(np.zeros((0, 0, dim), dtype), dtype),
         bc_mask=jax.device_put(bc_mask), bc_value=f(bc_value), wall_point=f(wp), wall_normal=f(wn),
         gauge_idx=i32(gidx), gauge_w=f(gw),
     )
@@ -381,7 +392,9 @@ def _reference_correction(geom, correction, dtype):
     n, K, d = geom.grad0.shape
     L0 = np.empty((n, d, d), dtype)
     gt0 = np.empty((n, K, d), dtype)
-    step = max(1, _bonds.ROW_CHUNK // max(K, 1))
+    # rows per chunk: an eighth of the bond geometry's (two chunks in flight and the host products:
+    # ~400 MB at 2^21 slots in float64; each row's values do not depend on the chunk)
+    step = max(1, (_bonds.ROW_CHUNK // 8) // max(K, 1))
     # host views of the device arrays (slicing a device array compiles a program per shape)
     V0, nbr, dX, grad0, mask = (np.asarray(a) for a in (geom.V0, geom.nbr, geom.dX, geom.grad0, geom.mask))
     put = jax.device_put
