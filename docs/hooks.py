@@ -67,10 +67,18 @@ def _scaling(data):
         key = (r["dtype"], r["damage"])
         if key not in series:
             series.append(key)
+    if len({r["N"] for r in rows}) == 1 and len(rows) > 1:  # one size, several configurations: a row each
+        out = [[f"{r['N']:,}", r["dtype"], "on" if r.get("contact", True) else "off", r["steps"], _g(r["s_per_step"]),
+                _g(r["particle_steps_per_s"]), _g(r["build_s"]), _g(r["peak_rss_MB"] / 1e3)] for r in rows]
+        return _table(["N", "dtype", "contact", "steps timed", "s/step", "particle-steps/s", "set-up s",
+                       "peak RSS GB"], out)
     if len(series) == 1:
-        out = [[f"{r['N']:,}", r["steps"], _g(r["s_per_step"]), _g(r["particle_steps_per_s"]),
-                _g(r["build_s"]), _g(r["peak_rss_MB"] / 1e3)] for r in rows]
-        head = ["N", "steps timed", "s/step", "particle-steps/s", "set-up s", "peak RSS GB"]
+        both = len({r.get("contact", True) for r in rows}) > 1  # a contact column where the rows differ in it
+        out = [[f"{r['N']:,}"] + (["on" if r.get("contact", True) else "off"] if both else [])
+               + [r["steps"], _g(r["s_per_step"]), _g(r["particle_steps_per_s"]), _g(r["build_s"]),
+                  _g(r["peak_rss_MB"] / 1e3)] for r in rows]
+        head = ["N"] + (["contact"] if both else []) + ["steps timed", "s/step", "particle-steps/s", "set-up s",
+                                                         "peak RSS GB"]
         table = _table(head, out)
     else:
         sizes = sorted({r["N"] for r in rows})

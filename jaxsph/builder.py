@@ -205,11 +205,9 @@ def assemble(bodies, materials, *, dim, numerics=Numerics(), damage: AbstractDam
     rho_b = np.array([float(materials[b.material].rho0) for b in bodies])
     mass = rho_b[body] * V0[:n]
     K_c, rho_c, c_c, dt = _moduli_and_time_step(bodies, materials, body, ghosts, spacing, numerics.cfl, dt, output_dt)
-
     bond = _bonds.bond_geometry(table, X, h, se, ghosts, kern, numerics.kernel, dim, n, damage_region,
                                  strength_scatter, scatter_seed, jnp.dtype(dtype))
-    K, n_bonds = table.K, int(table.mask.sum())
-    host = {**{k: getattr(table, k) for k in ("nbr", "mask", "partner_row", "partner_slot", "dX")}, **bond}
+    K, n_bonds, host = table.K, int(table.mask.sum()), {**_bonds.table_arrays(table), **bond}
     del table, bond  # the numpy copies live in `host` alone: _geometry frees each once it is on the device
     geom = _geometry(host, ghosts, dim, dtype, X=X, mass=mass, spacing=se, V0=V0, K_c=K_c, rho_c=rho_c,
                      c_c=c_c, body=body, velocity_bcs=velocity_bcs, walls=walls, gauges=gauges)

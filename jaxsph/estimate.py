@@ -13,13 +13,15 @@ speeds, and from those the memory and the run time:
   + 64 · N_ghost]`` bytes, 40 bytes less per slot without a damage model
   (its per-bond history has width 0);
 - **peak memory** of the process = ``0.9 GB + s' · B · (N + N_ghost) · K``
-  with ``B = 400`` bytes per slot without bond damage and ``1000`` with it,
-  ``s' = 1`` (float64) or ``0.55`` (float32): set-up and XLA's step
-  temporaries dominate, not the carry.  Measured peak RSS of the 3-D block
-  of ``benchmarks/throughput.py`` (K = 80, contact on; after the blocked
-  contact rebuild): float64 377 B/slot without damage and 540 with the
-  damage code running (no bond breaking), float32 192 without damage (to
-  10⁶ particles).  Bonds that break grow the contact list (5× in the
+  with ``B = 230`` bytes per slot without bond damage and ``1000`` with it,
+  ``s' = 1`` (float64) or ``0.65`` (float32): the geometry, set-up and
+  XLA's step temporaries dominate, not the carry.  Measured peak RSS of the
+  3-D block of ``benchmarks/throughput.py`` (K = 80): float64 without
+  damage (whose per-bond history has width 0) 222 B/slot at 10⁶ particles
+  with contact on (``benchmarks/scaling_1e6.json``), 153 at 97,336
+  with contact off; before that change float64 377 B/slot without damage
+  and 540 with the damage code running (no bond breaking); float32 133
+  B/slot without damage at 10⁶ (contact on).  Bonds that break grow the contact list (5× in the
   deforming block), so the damage figure keeps the older, conservative
   1000 B (docs/guide.md, *Size checks*);
 - **steps** = ``ceil(t_end / Δt)`` with ``Δt = cfl · spacing / c_L`` (the
@@ -51,8 +53,8 @@ WARN_RUN_S = 3600.0  # warn above one hour
 BOND_SLOT_STEPS_PER_S = 4.0e6  # this 2-core CPU (module docstring)
 _BASE_BYTES = 0.9e9  # JAX, XLA compilation, the interpreter (benchmark intercept)
 _PEAK_PER_SLOT = 1000.0  # bytes per extended-particle bond slot at the peak, with bond damage (conservative)
-_PEAK_PER_SLOT_INTACT = 400.0  # the same without bond damage (measured 377 B in float64; module docstring)
-_FLOAT32_PEAK = 0.55  # float32 / float64 peak per slot (measured 192 / 377)
+_PEAK_PER_SLOT_INTACT = 230.0  # the same without bond damage (measured 222 B in float64 at 10⁶; module docstring)
+_FLOAT32_PEAK = 0.65  # float32 / float64 peak per slot (measured at 10⁶ without damage: 133 / 222 B)
 
 
 @dataclasses.dataclass

@@ -32,7 +32,7 @@ from ..damage.area import normalised_area
 from ..precision import setup_jit
 from .ghosts import GhostSet, no_ghosts
 
-__all__ = ["BondTable", "build_bonds", "brute_force_bonds", "bond_geometry", "kernel_values", "pipelined"]
+__all__ = ["BondTable", "build_bonds", "brute_force_bonds", "bond_geometry", "kernel_values", "pipelined", "table_arrays"]
 
 _CHUNK = 1 << 22  # bonds (or bond slots) per chunk of the set-up loops
 ROW_CHUNK = 1 << 21  # bond slots per chunk of the set-up loops of the bond geometry (and the builder's)
@@ -62,6 +62,12 @@ class BondTable:
     def n_bonds(self) -> int:
         """Physical bonds among real particles (each counted once) plus bonds to ghosts."""
         return int(self.mask.sum())
+
+
+def table_arrays(table: BondTable) -> dict:
+    """The table's arrays by field name (a dict the builder empties as it
+    transfers them: ``builder._geometry``)."""
+    return {f.name: getattr(table, f.name) for f in dataclasses.fields(table)}
 
 
 def _directed_pairs(X, Xe, h, he, body, be, kappa):
