@@ -66,8 +66,9 @@ def release_setup_memory() -> bool:
     the system when freed.  glibc otherwise raises its mmap threshold to the
     largest block freed so far, and later blocks of that size come from a
     heap that does not shrink: the set-up's peak then stays in the
-    process's RSS (measured, 97,336-particle block in float64: set-up peak
-    2086 MB against 1771 MB with the fixed threshold).  Once per process; a
+    process's RSS (measured on the 97,336-particle block in float64 with
+    glibc's equivalent ``MALLOC_MMAP_THRESHOLD_=1048576``: set-up peak 2086
+    MB without, 1771 MB with it).  Once per process; a
     no-op after :func:`keep_heap` (a run's steps then reuse the heap),
     off glibc, or with ``JAXSPH_MALLOC=system``.  Returns whether it is in
     force."""

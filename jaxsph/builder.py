@@ -390,9 +390,7 @@ def _reference_correction(geom, correction, dtype):
     n, K, d = geom.grad0.shape
     L0 = np.empty((n, d, d), dtype)
     gt0 = np.empty((n, K, d), dtype)
-    # rows per chunk: an eighth of the bond geometry's (two chunks in flight and the host products:
-    # ~400 MB at 2^21 slots in float64; each row's values do not depend on the chunk)
-    step = max(1, (_bonds.ROW_CHUNK // 8) // max(K, 1))
+    step = max(1, _bonds.ROW_CHUNK // max(K, 1))
     # host views of the device arrays (slicing a device array compiles a program per shape)
     V0, nbr, dX, grad0, mask = (np.asarray(a) for a in (geom.V0, geom.nbr, geom.dX, geom.grad0, geom.mask))
     put = jax.device_put
