@@ -34,12 +34,10 @@ def keep_heap() -> bool:
     """Serve large allocations from the heap and never trim it (once per
     process).  Returns whether the setting is in force."""
     global _done
-    if _done or os.environ.get("JAXSPH_MALLOC", "") == "system":
+    if _done:
         return _done
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc (macOS, musl without mallopt)
+    mallopt = _mallopt()
+    if mallopt is None:  # not glibc (macOS, musl without mallopt), or JAXSPH_MALLOC=system
         return False
     ok = mallopt(_M_MMAP_MAX, 0) == 1  # no mmap'd blocks: large ones come from the heap too
     ok &= mallopt(_M_TRIM_THRESHOLD, 1 << 40) == 1  # freed heap stays mapped for the next step
@@ -49,6 +47,7 @@ def keep_heap() -> bool:
 
 
 def _mallopt():
+    """glibc's ``mallopt``, or ``None`` (not glibc, or ``JAXSPH_MALLOC=system``)."""
     if os.environ.get("JAXSPH_MALLOC", "") == "system":
         return None
     try:

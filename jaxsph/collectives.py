@@ -21,7 +21,6 @@ from jax.experimental import multihost_utils
 
 from .boundaries import contact as _contact
 from .boundaries.contact import contact_possible, contact_search_radius, contact_weights
-from .damage.base import bond_values
 from .sph import neighbours as _nb
 
 __all__ = ["AXIS", "Halo", "gsum", "global_errors", "contact_forces", "to_host"]
@@ -153,11 +152,10 @@ def contact_forces(st, bw, clist, params, geom, static, x):
                             for f in ("spacing", "K_c", "rho_c", "c_c")})
 
     def on(_):
-        active = contact_weights(clist, bw.broken, bond_values(st.D, geom.mask, "D"), geom, params)
+        active = contact_weights(clist, bw.broken, st.D, geom, params)
         xge, vge = gathered()
         xc, vc = jnp.concatenate([x, xge]), jnp.concatenate([st.v, vge])
-        rest = (_contact.pair_bond_values(clist, bond_values(st.l_touch, geom.mask, "l_touch"), jnp.inf)
-                if params.contact.rest_at_damage else None)
+        rest = _contact.rest_lengths(clist, st.l_touch, geom, params.contact)
         out = _contact.contact_force(xc, vc, cl, active, cg, params.contact, static.dim, params.damage.smooth_width,
                                      rest=rest, pair_energy=True)
         return out[:3] + (active, out[3])

@@ -30,8 +30,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..damage.base import bond_values
+
 __all__ = ["Contact", "active_pairs", "contact_force", "pair_bond_values", "contact_weights",
-           "contact_possible", "contact_search_radius"]
+           "contact_possible", "contact_search_radius", "rest_lengths"]
 
 
 class Contact(eqx.Module):
@@ -137,7 +139,17 @@ def contact_weights(clist, br, D, geom, params):
     """``[N, C]`` contact weight of each listed pair (``active_pairs``): 1
     across no bond or a broken one, ``D`` across a damaged bond where the
     damage model weights contact by it, 0 across an intact one."""
-    return active_pairs(clist, br | ~geom.mask, D if params.damage.contact_damage else None)
+    return active_pairs(clist, br | ~geom.mask, bond_values(D, geom.mask, "D") if params.damage.contact_damage else None)
+
+
+def rest_lengths(clist, l_touch, geom, contact: Contact):
+    """``[N, C]`` contact distance of each listed pair with
+    ``contact.rest_length = at-damage`` (its bond's length when it first took
+    damage, ``+inf`` for none or an undamaged bond), else ``None`` (the
+    spacing)."""
+    if not contact.rest_at_damage:
+        return None
+    return pair_bond_values(clist, bond_values(l_touch, geom.mask, "l_touch"), jnp.inf)
 
 
 def contact_possible(clist, D, geom):
@@ -149,8 +161,7 @@ def contact_possible(clist, D, geom):
     above 0).  Decided without computing the weights: the step skips the
     weights, the pair loop and the activation when this is False (one
     undamaged body)."""
-    unbonded = jnp.any(clist.valid & (clist.slot < 0))
-    return unbonded if D.shape[1] == 0 else unbonded | jnp.any(geom.mask & (D > 0))  # (width 0: no damage model)
+    return jnp.any(clist.valid & (clist.slot < 0)) | jnp.any(geom.mask & (bond_values(D, geom.mask, "D") > 0))
 
 
 def contact_search_radius(geom, static):

@@ -104,6 +104,7 @@ import numpy as np
 
 from ..builder import Body, assemble
 from ..config import ConfigError, Key
+from ..damage.base import bond_values
 from ..damage.fragments import find_fragments
 from ..materials.explosive import Detonation
 from ..files import atomic_write, save_figure
@@ -316,10 +317,7 @@ class Ring:
 
     def bonds(self, D):
         """A bond array ``[n, K]`` of the run, on the ring's bonds."""
-        D = np.asarray(D)
-        if D.shape[1] == 0:  # a model that keeps no bond history (damage.base.bond_values): nothing broke
-            return np.zeros(self.mask.shape, D.dtype)
-        return np.tile(D, (self.copies, 1))
+        return np.tile(bond_values(np.asarray(D), self.mask[: self.n], "D"), (self.copies, 1))
 
     def closed(self, D) -> bool:
         return ring_closed(self.X, self.nbr, self.mask, self.bonds(D))

@@ -30,7 +30,7 @@ from ..boundaries.contact import contact_possible, contact_search_radius, contac
 from ..boundaries.walls import wall_force
 from ..collectives import contact_forces as _halo_contact_forces
 from ..collectives import global_errors, gsum
-from ..damage.base import bond_values, broken
+from ..damage.base import broken
 from ..materials.eos.base import eos_bulk_modulus
 from ..materials.material import body_material, per_body
 from ..materials.plasticity import radial_return
@@ -168,9 +168,8 @@ def _contact_forces(st, bw, xe, clist, contact_on, params, geom, dim):
     the pairs' weights, ``e``: ``contact_force(..., pair_energy=True)``; both
     zero when skipped)."""
     def on(_):
-        active = contact_weights(clist, bw.broken, bond_values(st.D, geom.mask, "D"), geom, params)
-        rest = (_contact.pair_bond_values(clist, bond_values(st.l_touch, geom.mask, "l_touch"), jnp.inf)
-                if params.contact.rest_at_damage else None)
+        active = contact_weights(clist, bw.broken, st.D, geom, params)
+        rest = _contact.rest_lengths(clist, st.l_touch, geom, params.contact)
         out = _contact.contact_force(xe, extend_vector(st.v, geom), clist, active, geom, params.contact, dim,
                                      params.damage.smooth_width, rest=rest, pair_energy=True)
         return out[:3] + (active, out[3])
