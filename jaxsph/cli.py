@@ -343,12 +343,19 @@ def _launch(args, argv):
     for i in range(args.processes):
         env = dict(os.environ, JAXSPH_COORDINATOR=f"127.0.0.1:{port}", JAXSPH_NUM_PROCESSES=str(args.processes),
                    JAXSPH_PROCESS_ID=str(i))
-        env.pop("XLA_FLAGS", None)
+        env["XLA_FLAGS"] = without_device_count(env.get("XLA_FLAGS", ""))
         quiet = {} if i == 0 else {"stdout": subprocess.DEVNULL}
         cmd = [sys.executable, "-c", "import sys; from jaxsph.cli import main; sys.exit(main())"] + rest
         procs.append(subprocess.Popen(cmd, env=env, **quiet))
     codes = [p.wait() for p in procs]
     return max(codes, key=abs)
+
+
+def without_device_count(flags):
+    """``XLA_FLAGS`` less any ``--xla_force_host_platform_device_count``: each
+    process of a multi-process run sets its own device count
+    (``jax_num_cpu_devices``); the other flags pass through."""
+    return " ".join(f for f in flags.split() if not f.startswith("--xla_force_host_platform_device_count"))
 
 
 def main(argv=None):

@@ -4,7 +4,17 @@ equinox's suite), shared (session-cached) runs."""
 
 import os
 
-import jax
+# Compile time (CI time): XLA's CPU fusion emitters off.  Measured on the
+# 2-core machine: the gradient test's CPU time 54 -> 36 s, the main job's
+# first run 6.0 -> 4.7 s, the 97k-block step time unchanged within noise;
+# results differ from the default code generation at round-off (the Panov
+# gauge by 1e-11 GPa).  Set before jax starts its CPU client; subprocesses
+# (CLI tests, notebooks, the sharded and multi-process runs) inherit it.
+TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
+if TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + TEST_XLA_FLAGS).strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
