@@ -80,7 +80,8 @@ def setup_jit(fun=None, *, static_argnums=()):
     (``tests/test_setup_stages.py``)."""
     if fun is None:
         return functools.partial(setup_jit, static_argnums=static_argnums)
-    jitted = jax.jit(fun, static_argnums=static_argnums, compiler_options={"xla_backend_optimization_level": 0})
+    jitted = jax.jit(fun, static_argnums=static_argnums, compiler_options={"xla_backend_optimization_level": 0,
+                                                                               "xla_cpu_use_fusion_emitters": True})
     approximates = {}  # traced jaxpr -> whether it approximates (the trace is cached by jax)
 
     @functools.wraps(fun)
