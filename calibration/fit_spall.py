@@ -30,6 +30,7 @@ grid, one ``vmap``-ed batch of forward runs).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -586,8 +587,18 @@ def uncertainty(problem: Fit, th: dict):
     measured 0.0045 against 0.0032 GPa RMS per 5 % of Σ at 0.05 and
     0.0125 mm — and would make them too narrow)."""
     names = problem.names
-    base = dict(problem.fixed)
     corr = problem.correction
+    # the fit's own compiled residual-and-Jacobian program (in the unconstrained z), the chain rule
+    # back to the physical parameters: no new compilation of the model's forward mode (measured on
+    # the CI twin: 15 s of a 86 s fit)
+    z = jnp.asarray([_to_z(n, th[n]) for n in names])
+    dth = np.array([float(jax.grad(functools.partial(_from_z, n))(z[k])) for k, n in enumerate(names)])
+    if np.all(np.isfinite(dth) & (dth != 0)):
+        rj, _ = _lm_functions(problem, corr)
+        r, J, over = rj(z)
+        _check(over)
+        return laplace(np.asarray(J) / dth, np.asarray(r), names)
+    base = dict(problem.fixed)  # a parameter on its bound (dθ/dz = 0): the Jacobian in θ itself
 
     def r_of(vec):
         t = dict(base)
@@ -596,9 +607,7 @@ def uncertainty(problem: Fit, th: dict):
         return problem.residuals(t, corr)
 
     x = jnp.asarray([th[n] for n in names])
-    r = r_of(x)
-    J = np.array(jax.jacfwd(r_of)(x))
-    return laplace(J, np.asarray(r), names)
+    return laplace(np.array(jax.jacfwd(r_of)(x)), np.asarray(r_of(x)), names)
 
 
 def landscape(problem: Fit, th: dict, n: int = 8, span=(0.5, 2.0)):

@@ -317,3 +317,51 @@ def test_synthetic_generator_records_and_applies_its_width(hard_025):
     with pytest.raises(SystemExit):
         import calibration.make_synthetic as ms
         ms.main(["--out", "unused.csv", "--width", "0"])
+
+
+class _Analytic:
+    """A closed-form stand-in for the spall model (a smooth pulse whose
+    height, width and pull-back depend on Σ and D_crit): the fit machinery
+    without a solver run."""
+
+    time = np.linspace(0.0, 6.0, 601)
+
+    def trace_and_overflow(self, mp):
+        t = jnp.asarray(self.time)
+        s, d = mp["spall_strength"], mp["d_crit"]
+        y = 2.0 * jax.nn.sigmoid((t - 2.0) / 0.05) - s * jnp.exp(-((t - 3.0 - 100.0 * d) / 0.3) ** 2)
+        return y, jnp.asarray(False)
+
+    def trace(self, mp):
+        return self.trace_and_overflow(mp)[0]
+
+
+@pytest.mark.parametrize("t_shift", (0.1, 1.2))  # inside its bounds, and past one (where dθ/dz = 0)
+def test_laplace_errors_from_the_fits_own_jacobian(t_shift):
+    """``uncertainty`` reuses the fit's compiled Jacobian in the
+    unconstrained z and maps it back by the chain rule; its standard errors
+    and correlation equal those of the Jacobian in θ by forward mode to
+    1e-10 relative (the chain rule at round-off).  A parameter past its
+    bound (t_shift 1.2 µs, clipped at 1 µs in z, where the clip's
+    derivative is 0) takes the θ path: through z it would be evaluated at
+    the bound and its errors would differ."""
+    from calibration.uncertainty import laplace
+
+    m = _Analytic()
+    truth = {"spall_strength": 1.1, "d_crit": 0.006}
+    t_meas = np.arange(1.0, 5.0, 0.002)
+    rng = np.random.default_rng(3)
+    y_meas = np.interp(t_meas + 0.1, m.time, np.asarray(m.trace(truth))) + 0.01 * rng.standard_normal(t_meas.size)
+    names = ["spall_strength", "d_crit", "t_shift"]
+    prob = fit_spall.Fit(m, t_meas, y_meas, names, window=(1.5, 4.5))
+    th = {"spall_strength": 1.15, "d_crit": 0.0062, "t_shift": t_shift}
+    got = fit_spall.uncertainty(prob, th)
+
+    def r_of(x):
+        return prob.residuals(dict(zip(names, x)))
+
+    x = jnp.asarray([th[n] for n in names])
+    want = laplace(np.asarray(jax.jacfwd(r_of)(x)), np.asarray(r_of(x)), names)
+    assert np.all(np.isfinite(want["stderr"])) and np.all(np.asarray(want["stderr"]) > 0)
+    np.testing.assert_allclose(got["stderr"], want["stderr"], rtol=1e-10)
+    np.testing.assert_allclose(got["corr"], want["corr"], rtol=1e-10, atol=1e-12)
