@@ -1,4 +1,4 @@
-"""Keep freed XLA:CPU buffers in the process heap (issue #14, *A fast step*).
+"""Keep freed XLA:CPU buffers in the process heap.
 
 XLA:CPU allocates every intermediate of a jitted call with ``malloc``.
 glibc serves a request above its mmap threshold (at most 32 MB) with a fresh

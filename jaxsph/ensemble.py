@@ -1,5 +1,5 @@
 """Ensembles: one ``vmap``-ed scan over B parameter sets (sweeps,
-landscapes, several shots for calibration; issue #14 item 7).
+landscapes, several shots for calibration).
 
 ::
 

@@ -1,4 +1,4 @@
-"""Explicit halos: the sharded step under ``jax.shard_map`` (issue #14 item 5).
+"""Explicit halos: the sharded step under ``jax.shard_map``.
 
 :mod:`jaxsph.parallel` places the particle rows on a 1-D mesh ``('p',)`` in
 contiguous slabs of ``R = N/k`` rows.  Its default (``halos="gspmd"``)

@@ -1,4 +1,4 @@
-"""Floating-point precision is the caller's choice (issue #10 item 5).
+"""Floating-point precision is the caller's choice.
 
 ``import jaxsph`` does not touch JAX's global ``jax_enable_x64`` flag, so a
 user's own JAX code in the same process keeps the precision it asked for.

@@ -79,6 +79,16 @@ def test_no_lab_notebook_in_prose():
             assert not hits, f"{path.name}: {what}: {hits[:3]}"
 
 
+def test_package_comments_cite_no_issue_numbers():
+    """The package's and the calibration's comments and docstrings keep the
+    why, not the issue that asked for it (the API reference renders them)."""
+    for folder in ("jaxsph", "calibration"):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix in (".py", ".toml"):
+                hits = re.findall(r"\bissues? #\d+", path.read_text(encoding="utf-8"))
+                assert not hits, f"{path.relative_to(ROOT)}: {hits[:3]}"
+
+
 def test_theory_sections_match_code_references():
     """The code cites "theory §N"; docs/theory.md has exactly those sections."""
     sections = set(re.findall(r"^## (\d+)\. ", (ROOT / "docs" / "theory.md").read_text(), re.M))

@@ -6,7 +6,7 @@
   choice from :mod:`.initiation` (traction, growth gate), :mod:`.growth`
   (laws), :mod:`.area`, :mod:`.breaks`, :mod:`.softening`;
 - :mod:`.averaging` — nonlocal averaging over ℓ_c, the
-  ``cochran-banner-nonlocal`` law and the nonlocal traction (issue #11);
+  ``cochran-banner-nonlocal`` law and the nonlocal traction;
 - :mod:`.fragments` — connected components over intact bonds.
 """
 

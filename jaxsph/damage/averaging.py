@@ -1,4 +1,4 @@
-"""Nonlocal averaging over a physical length ℓ_c (issue #11) and the two
+"""Nonlocal averaging over a physical length ℓ_c and the two
 models that use it: the growth law :class:`CochranBannerNonlocal`
 (``damage.model = cochran-banner-nonlocal``) and the traction wrapper
 :class:`NonlocalTraction` (``damage.nonlocal_traction``).

@@ -39,7 +39,7 @@ relative width (``None``: hard).
   The bond's own opening rate (rather than the particles' ``tr d``) sees the
   crack open even after ``(1 - D)`` has removed the bond from its
   particles' ``F``, which is what localises failure.
-- :class:`~.averaging.CochranBannerNonlocal` (issue #11): the rate form with
+- :class:`~.averaging.CochranBannerNonlocal`: the rate form with
   the void-opening rate over a fixed gauge length ``ℓ_c`` (see
   :mod:`.averaging`).
 """

@@ -129,7 +129,7 @@ class BondDamage(AbstractDamage):
         if self.width is not None:  # relative width: the flag rises over ±width·Σ around T = Σ
             return jax.nn.sigmoid((T - sig) / (self.width * sig))
         if self.overstress is not None:
-            # overstress ramp: 0 at T = Σ, 1 at T = (1 + r) Σ, continuous in Σ (issue #11)
+            # overstress ramp: 0 at T = Σ, 1 at T = (1 + r) Σ, continuous in Σ
             return jnp.clip((T - sig) / (self.overstress * sig), 0.0, 1.0)
         return (T > sig).astype(dtype)
 

@@ -158,7 +158,7 @@ def _drive(mat, path, rate, strain, steps, T0, isothermal, newton):
                 return lateral - val / jnp.where(slope == 0, 1.0, slope)
 
             # a loop with a fixed trip count: the arithmetic of unrolled steps, one traced body
-            # (compile time, issue #10); reverse-differentiable like the scan around it
+            # (compile time); reverse-differentiable like the scan around it
             lateral = lax.fori_loop(0, newton, newton_step, lateral)
             new = _lateral_stress(mat, st, rate, lateral, dt, isothermal)[1]
         else:

@@ -60,7 +60,7 @@ def radial_return(model: AbstractStrength, s_trial, pt: MaterialPoint, dt):
     if model.newton_steps > 1:
         # steps 2..n: their iterate is held constant below (only the polishing step carries the
         # derivative), so they run on stop_gradient inputs, in a loop with a fixed trip count (the
-        # arithmetic of unrolled steps, one traced body instead of n: compile time, issue #10)
+        # arithmetic of unrolled steps, one traced body instead of n: compile time)
         f_iter = _residual(*_no_grad((model, pt, seq, G, dt)))
 
         def safeguarded(_, carry):

@@ -1,4 +1,4 @@
-"""1-D detonation of a Composition B (or TNT) column (issue #13; theory §4, §7).
+"""1-D detonation of a Composition B (or TNT) column (theory §4, §7).
 
 The column ``0 ≤ x ≤ column.length`` is lit at ``x = 0`` at ``t = 0``
 (a detonation plane) against a **rigid wall** at ``x = 0`` (a mirror

@@ -1,5 +1,4 @@
-"""Mock–Holt fragmenting cylinder, experiment 1 (thesis §6.2, theory §8):
-issue #13 part 2.
+"""Mock–Holt fragmenting cylinder, experiment 1 (thesis §6.2, theory §8).
 
 ``--dim 2``: the plane-strain cross-section through the middle of the
 cylinder — an ARMCO-iron ring (ID 7.62 cm, OD 11.43 cm) around a

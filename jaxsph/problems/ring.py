@@ -1,4 +1,4 @@
-"""Expanding-ring fragmentation in 2-D plane strain (issue #3 item 10).
+"""Expanding-ring fragmentation in 2-D plane strain.
 
 A thin copper ring (mean radius ``ring.radius``, wall ``ring.thickness``)
 is given a uniform radial velocity ``ring.velocity`` with a seeded random

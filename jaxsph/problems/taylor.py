@@ -1,4 +1,4 @@
-"""The Taylor bar: a copper rod onto a rigid wall (issue #12 item 5).
+"""The Taylor bar: a copper rod onto a rigid wall.
 
 The benchmark (A. Kamoulakos, "A simple 'benchmark' for impact", Bench Mark,
 1990, pp. 31–35): a copper rod of radius 3.2 mm and length 32.4 mm hits a

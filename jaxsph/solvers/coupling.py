@@ -1,5 +1,5 @@
 """Coupling of updated-Lagrangian SPH (detonation products) to TL-SPH bodies
-(a fracturing case): issue #13 part 2, theory §6–§7 (the mixed
+(a fracturing case): theory §6–§7 (the mixed
 Eulerian/Lagrangian idea of the thesis §3.6, §6.2).
 
 **The interface force.**  Every TL particle ``j`` within ``κ h_i`` of a UL
@@ -370,7 +370,7 @@ def advance_coupled(carry: CoupledCarry, ulp, ulg, uls, tlp, tlg, tls, ip, xs, n
 
 # ---- construction and driver ------------------------------------------------------------
 
-@eqx.filter_jit  # one program for the set-up and each re-allocation, not op by op (issue #10)
+@eqx.filter_jit  # one program for the set-up and each re-allocation, not op by op
 def _initial_cross_list(ul_st, x_tl, ulp, ulg, uls, tlg, n_tl, ip, xs, capacity):
     if xs.levels > 0:
         reach = _cross_reach(ul_st, ulg, uls, ulp, tlg, ip, n_tl)

@@ -48,7 +48,7 @@ and the lagged ``v^{n-½}`` in Π; ``v^{n+½} = v^{n-½} + Δt a^n``;
 ``v^n = ½(v^{n-½} + v^{n+½})``, which makes it equal the kinetic energy those
 forces remove, to round-off.
 
-**For a coupled step** (products pushing TL-SPH bodies, issue #13 part 2):
+**For a coupled step** (products pushing TL-SPH bodies):
 :func:`rates` is the pure force evaluation, :func:`integrate` the update
 with an optional external force ``f_ext [N, d]`` (an interface/contact force
 computed by the coupled step between these particles and TL-SPH ones), and
@@ -458,7 +458,7 @@ def build_neighbours_jit(x, h, kernel, geom, static, capacity=None):
     """:func:`build_neighbours` as one compiled program, for the set-up and
     the re-allocations between chunks (op by op, each of its operations
     compiled a program of its own: ~30 ms each, hundreds per problem in the
-    test suite; issue #10)."""
+    test suite)."""
     return build_neighbours(x, h, kernel, geom, static, capacity)
 
 

@@ -5,7 +5,7 @@ A ``d × d`` matrix applied to one vector per bond (``[N, d, d] × [N, K, d]``)
 is :func:`matvec`, a sum of ``d`` column products, not ``einsum``: XLA:CPU
 lowers that batched ``dot_general`` to one small matrix product per
 particle, 2–6× slower than the fused loop of :func:`matvec` (measured on the
-throughput block, issue #14).  Sums *over* bonds stay ``einsum``: there the
+throughput block).  Sums *over* bonds stay ``einsum``: there the
 ``dot_general`` beats a reduction over the bond axis (4×).
 """
 

@@ -1,4 +1,4 @@
-"""Neighbour lists with a search radius per particle (variable h; issue #13).
+"""Neighbour lists with a search radius per particle (variable h).
 
 The UL-SPH list of :mod:`jaxsph.solvers.ulsph` (``search = "global"``) finds
 every pair within ``κ max(h) (1 + skin)``: one cell size, the largest

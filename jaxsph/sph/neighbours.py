@@ -171,7 +171,7 @@ def build_contact_list(x_ext, n_real, nbr, mask, r_search, *, capacity, cell_cap
     return _finish(x_ext, *out, capacity, prev)
 
 
-# rows per block of an in-step rebuild (issue #14): the candidate arrays of
+# rows per block of an in-step rebuild: the candidate arrays of
 # a build are ``[rows, 3^d × cell_capacity]`` (27 × 24 candidates per row in
 # 3-D); built for all rows at once they were ~80 % of the step's temporary
 # memory (22.6 of 28.6 kB per particle, float64, the throughput block).  A
