@@ -589,8 +589,7 @@ def uncertainty(problem: Fit, th: dict):
     names = problem.names
     corr = problem.correction
     # the fit's own compiled residual-and-Jacobian program (in the unconstrained z), the chain rule
-    # back to the physical parameters: no new compilation of the model's forward mode (measured on
-    # the CI twin: 15 s of a 86 s fit)
+    # back to the physical parameters: no second compilation of the model's forward mode
     z = jnp.asarray([_to_z(n, th[n]) for n in names])
     dth = np.array([float(jax.grad(functools.partial(_from_z, n))(z[k])) for k, n in enumerate(names)])
     if np.all(np.isfinite(dth) & (dth != 0)):
