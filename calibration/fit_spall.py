@@ -590,7 +590,7 @@ def uncertainty(problem: Fit, th: dict):
     corr = problem.correction
     # the fit's own compiled residual-and-Jacobian program (in the unconstrained z), the chain rule
     # back to the physical parameters: no second compilation of the model's forward mode
-    z = jnp.asarray([_to_z(n, th[n]) for n in names])
+    z = problem.z0(th)
     dth = np.array([float(jax.grad(functools.partial(_from_z, n))(z[k])) for k, n in enumerate(names)])
     if np.all(np.isfinite(dth) & (dth != 0)):
         rj, _ = _lm_functions(problem, corr)

@@ -320,9 +320,9 @@ def test_synthetic_generator_records_and_applies_its_width(hard_025):
 
 
 class _Analytic:
-    """A closed-form stand-in for the spall model (a smooth pulse whose
-    height, width and pull-back depend on Σ and D_crit): the fit machinery
-    without a solver run."""
+    """A closed-form stand-in for the spall model (a smooth rise, then a
+    pull-back whose depth is Σ and whose time moves with D_crit): the fit
+    machinery without a solver run."""
 
     time = np.linspace(0.0, 6.0, 601)
 
